@@ -1,0 +1,201 @@
+"""Strict TOML -> frozen dataclass loading shared by airframes, gain profiles and missions.
+
+Every field of a config dataclass may carry metadata:
+
+``unit``   documentation only (shown in error messages),
+``min`` / ``max``   inclusive bounds, ``gt`` / ``lt`` exclusive bounds,
+``choices``   allowed strings,
+``length``   required length of a vector (tuple) field.
+
+Unknown keys, missing keys, wrong types, non-finite numbers and out-of-range values all raise
+:class:`ConfigError`, whose message names the file, the dotted key and what was expected.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+__all__ = ["ConfigError", "field", "from_table", "load_toml", "check_keys", "to_table"]
+
+
+class ConfigError(ValueError):
+    """A configuration or mission file does not match its schema."""
+
+    def __init__(self, source: str, key: str, expected: str, got: Any = dataclasses.MISSING):
+        self.source = source
+        self.key = key
+        self.expected = expected
+        where = f"{source}: " if source else ""
+        key_txt = f"key '{key}'" if key else "file"
+        msg = f"{where}{key_txt}: expected {expected}"
+        if got is not dataclasses.MISSING:
+            msg += f", got {got!r}"
+        super().__init__(msg)
+
+
+def field(default: Any = dataclasses.MISSING, *, unit: str = "", doc: str = "", **checks: Any) -> Any:
+    """A dataclass field with unit and range metadata (see module docstring)."""
+    meta = {"unit": unit, "doc": doc, **checks}
+    if isinstance(default, (list, dict, set)):
+        raise TypeError("mutable defaults are not allowed in frozen configs")
+    return dataclasses.field(default=default, metadata=meta)
+
+
+def load_toml(path: str | Path) -> dict[str, Any]:
+    """Read a TOML file; unreadable or malformed files become a ConfigError naming the file."""
+    p = Path(path)
+    try:
+        with p.open("rb") as fh:
+            return tomllib.load(fh)
+    except FileNotFoundError:
+        raise ConfigError(str(p), "", "an existing TOML file", "no such file") from None
+    except IsADirectoryError:
+        raise ConfigError(str(p), "", "a TOML file", "a directory") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(str(p), "", "UTF-8 TOML text", f"undecodable bytes ({exc.reason})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(str(p), "", "valid TOML", f"syntax error: {exc}") from None
+    except OSError as exc:
+        raise ConfigError(str(p), "", "a readable file", exc.strerror) from None
+
+
+def check_keys(table: Mapping[str, Any], allowed: set[str] | frozenset[str], source: str, prefix: str) -> None:
+    """Reject keys not in ``allowed`` (typos must never be silently ignored)."""
+    unknown = sorted(set(table) - set(allowed))
+    if unknown:
+        raise ConfigError(source, _join(prefix, unknown[0]), f"one of {sorted(allowed)}", "unknown key")
+
+
+def _join(prefix: str, key: str) -> str:
+    return f"{prefix}.{key}" if prefix else key
+
+
+def _describe(meta: Mapping[str, Any], base: str) -> str:
+    parts = [base]
+    if "choices" in meta:
+        parts = [f"one of {list(meta['choices'])}"]
+    if "min" in meta:
+        parts.append(f">= {meta['min']}")
+    if "gt" in meta:
+        parts.append(f"> {meta['gt']}")
+    if "max" in meta:
+        parts.append(f"<= {meta['max']}")
+    if "lt" in meta:
+        parts.append(f"< {meta['lt']}")
+    if meta.get("unit"):
+        parts.append(f"[{meta['unit']}]")
+    return " ".join(parts)
+
+
+def _check_range(x: float, meta: Mapping[str, Any], source: str, key: str, base: str) -> None:
+    bad = (
+        ("min" in meta and x < meta["min"])
+        or ("max" in meta and x > meta["max"])
+        or ("gt" in meta and not x > meta["gt"])
+        or ("lt" in meta and not x < meta["lt"])
+    )
+    if bad:
+        raise ConfigError(source, key, _describe(meta, base), x)
+
+
+def _number(v: Any, meta: Mapping[str, Any], source: str, key: str, want_int: bool) -> float | int:
+    base = "an integer" if want_int else "a number"
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(source, key, _describe(meta, base), v)
+    if want_int:
+        if isinstance(v, float):
+            if not v.is_integer():
+                raise ConfigError(source, key, _describe(meta, base), v)
+            v = int(v)
+    else:
+        v = float(v)
+        if not math.isfinite(v):
+            raise ConfigError(source, key, _describe(meta, "a finite number"), v)
+    _check_range(v, meta, source, key, base)
+    return v
+
+
+def _convert(tp: Any, v: Any, meta: Mapping[str, Any], source: str, key: str) -> Any:
+    origin = typing.get_origin(tp)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(tp) if a is not type(None)]
+        if v is None:
+            return None
+        return _convert(args[0], v, meta, source, key)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(v, Mapping):
+            raise ConfigError(source, key, "a table", v)
+        return from_table(tp, v, source, key)
+    if tp is bool:
+        if not isinstance(v, bool):
+            raise ConfigError(source, key, "true or false", v)
+        return v
+    if tp is float or tp is int:
+        return _number(v, meta, source, key, tp is int)
+    if tp is str:
+        if not isinstance(v, str):
+            raise ConfigError(source, key, _describe(meta, "a string"), v)
+        if "choices" in meta and v not in meta["choices"]:
+            raise ConfigError(source, key, _describe(meta, "a string"), v)
+        return v
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(v, (list, tuple)):
+            raise ConfigError(source, key, f"an array{_len_txt(meta, args)}", v)
+        if len(args) == 2 and args[1] is Ellipsis:
+            item_t = args[0]
+            want = meta.get("length")
+            if want is not None and len(v) != want:
+                raise ConfigError(source, key, f"an array of {want} values", v)
+            return tuple(_convert(item_t, x, meta, source, f"{key}[{i}]") for i, x in enumerate(v))
+        if len(v) != len(args):
+            raise ConfigError(source, key, f"an array of {len(args)} values", v)
+        return tuple(_convert(a, x, meta, source, f"{key}[{i}]") for i, (a, x) in enumerate(zip(args, v)))
+    raise TypeError(f"unsupported config field type {tp!r} for {key}")
+
+
+def _len_txt(meta: Mapping[str, Any], args: tuple) -> str:
+    if "length" in meta:
+        return f" of {meta['length']} values"
+    if args and args[-1] is not Ellipsis:
+        return f" of {len(args)} values"
+    return ""
+
+
+def from_table(cls: type[T], table: Mapping[str, Any], source: str = "", prefix: str = "") -> T:
+    """Build the frozen dataclass ``cls`` from a TOML table, strictly."""
+    if not isinstance(table, Mapping):
+        raise ConfigError(source, prefix, "a table", table)
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    check_keys(table, set(fields), source, prefix)
+    kwargs = {}
+    for name, f in fields.items():
+        key = _join(prefix, name)
+        if name not in table:
+            if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+                raise ConfigError(source, key, _describe(f.metadata, "a value"), "missing key")
+            continue
+        kwargs[name] = _convert(hints[name], table[name], f.metadata, source, key)
+    try:
+        return cls(**kwargs)
+    except ValueError as exc:  # cross-field checks in __post_init__
+        raise ConfigError(source, prefix or cls.__name__, str(exc)) from None
+
+
+def to_table(obj: Any) -> Any:
+    """Dataclass -> plain dict/list tree (for JSON output and round trips)."""
+    if dataclasses.is_dataclass(obj):
+        return {f.name: to_table(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+    if isinstance(obj, tuple):
+        return [to_table(x) for x in obj]
+    return obj
