@@ -9,9 +9,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from array import array
+
 import numpy as np
 
-__all__ = ["FlightLog", "FlightMeta", "LOG_FIELDS", "wrap_pi"]
+__all__ = ["FlightLog", "FlightMeta", "LogBuffers", "LOG_FIELDS", "wrap_pi"]
 
 # name -> (columns, meaning). Columns 0 means a 1-D array of length N.
 LOG_FIELDS: dict[str, tuple[int, str]] = {
@@ -107,6 +109,15 @@ class FlightLog:
             arrays[name] = a
         return cls(meta=meta, **arrays)
 
+    @classmethod
+    def from_buffers(cls, meta: FlightMeta, bufs: "LogBuffers") -> "FlightLog":
+        """Build from a :class:`LogBuffers` filled row by row."""
+        arrays = {}
+        for name, (cols, _) in LOG_FIELDS.items():
+            a = np.frombuffer(bufs.data[name], dtype=float).copy()
+            arrays[name] = a.reshape(-1, cols) if cols else a
+        return cls(meta=meta, **arrays)
+
     @property
     def duration(self) -> float:
         return float(self.t[-1] - self.t[0]) if len(self.t) > 1 else 0.0
@@ -117,6 +128,19 @@ class FlightLog:
         e[:, :3] = self.pos - self.pos_ref
         e[:, 3] = wrap_pi(self.euler[:, 2] - self.yaw_ref)
         return e
+
+
+class LogBuffers:
+    """Growable flat float buffers, one per log field; ``add[name]`` appends a float or extends by a tuple.
+
+    (Appending to ``array('d')`` and converting once is several times cheaper than building numpy
+    arrays from lists of tuples.)
+    """
+
+    def __init__(self) -> None:
+        self.data = {name: array("d") for name in LOG_FIELDS}
+        self.add = {name: (self.data[name].append if cols == 0 else self.data[name].extend)
+                    for name, (cols, _) in LOG_FIELDS.items()}
 
 
 def wrap_pi(a: np.ndarray) -> np.ndarray:

@@ -15,9 +15,9 @@ from collections.abc import Callable
 
 from fxt_offboard.control.controllers import CascadeController, Reference, VehicleState, make_controller
 from fxt_offboard.control.gains import Profile
-from fxt_offboard.control.geometry import w_dot_mul, w_inv_mul
+from fxt_offboard.control.geometry import angle_trig, w_dot_mul, w_inv_mul
 from fxt_offboard.mission import Mission
-from fxt_offboard.simlog import LOG_FIELDS, FlightLog, FlightMeta
+from fxt_offboard.simlog import FlightLog, FlightMeta, LogBuffers
 from sitl.disturbances import Tabulated
 from sitl.dynamics import QuadrotorPlant, euler_from_quat
 
@@ -66,10 +66,11 @@ def simulate(
     n_ticks = int(round(mission.duration / dt))
     dist = plant.disturbance.value
     g = af.gravity
-    rows: dict[str, list] = {k: [] for k in LOG_FIELDS}
-    ap = {k: rows[k].append for k in LOG_FIELDS}
+    bufs = LogBuffers()
+    ap = bufs.add
     status = ctrl.status
     every = max(1, n_ticks // 100)
+    lagged = plant.motor_lag > 0.0  # ideal rotors: the applied speed is this tick's command
     wall0 = time.perf_counter()
     for k in range(n_ticks):
         t = k * dt
@@ -84,10 +85,10 @@ def simulate(
         # true lumped disturbances at the tick: plant derivative minus the observers' model
         xd = plant.derivatives(t, x, cmd.rotor)
         tm, rm = status.trans_model, status.rot_model
-        phi, theta = eul[0], eul[1]
-        eta_dot = w_inv_mul(phi, theta, omg)
-        wd = w_dot_mul(phi, theta, eta_dot[0], eta_dot[1], eta_dot)
-        eta_dd = w_inv_mul(phi, theta, (xd[10] - wd[0], xd[11] - wd[1], xd[12] - wd[2]))
+        tr = angle_trig(eul[0], eul[1])
+        eta_dot = w_inv_mul(tr, omg)
+        wd = w_dot_mul(tr, eta_dot[0], eta_dot[1], eta_dot)
+        eta_dd = w_inv_mul(tr, (xd[10] - wd[0], xd[11] - wd[1], xd[12] - wd[2]))
         d = dist(t)
 
         ap["t"](t)
@@ -103,7 +104,7 @@ def simulate(
         ap["thrust_cmd"](cmd.thrust_sp)
         ap["torque_cmd"](cmd.torque)
         ap["rotor_cmd"](cmd.rotor)
-        ap["rotor"](x[13:17])
+        ap["rotor"](x[13:17] if lagged else cmd.rotor)
         ap["saturated"](1.0 if cmd.saturated else 0.0)
         ap["d_hat_trans"](status.d_hat_trans)
         ap["d_true_trans"]((xd[3] - tm[0], xd[4] - tm[1], xd[5] - tm[2]))
@@ -115,7 +116,7 @@ def simulate(
         x = plant.advance(t, x, cmd.rotor, h, sub)
         if progress is not None and k % every == 0:
             progress(k / n_ticks)
-        if not all(math.isfinite(v) for v in x[:13]) or abs(x[2]) > 1e4:
+        if not math.isfinite(sum(x)) or abs(x[2]) > 1e4:
             log.warning("%s diverged at t = %.2f s; run stopped", ctrl.name, t)
             break
     wall = time.perf_counter() - wall0
@@ -136,4 +137,4 @@ def simulate(
         extra={**_onsets(mission), "invalid_ticks": ctrl.invalid_ticks, "gravity": g,
                "duration_planned": mission.duration},
     )
-    return FlightLog.from_rows(meta, rows)
+    return FlightLog.from_buffers(meta, bufs)

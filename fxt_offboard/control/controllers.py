@@ -26,7 +26,15 @@ from dataclasses import dataclass
 from fxt_offboard.control.allocation import Allocator
 from fxt_offboard.control.filters import AttitudePrefilter, FxtCommandFilter, LowPass3
 from fxt_offboard.control.gains import Profile
-from fxt_offboard.control.geometry import coriolis_n, thrust_attitude, w_inv_mul, w_mul, wrap_pi
+from fxt_offboard.control.geometry import (
+    angle_trig,
+    coriolis_n,
+    thrust_attitude,
+    thrust_axis,
+    w_inv_mul,
+    w_mul,
+    wrap_pi,
+)
 from fxt_offboard.control.observers import Afxtdo, Eso, afxtdo_gains, eso_betas, settling_bound
 from fxt_offboard.control.sig import stabilizer
 from sitl.airframe import Airframe
@@ -189,13 +197,14 @@ class CascadeController:
     def step(self, t: float, state: VehicleState, ref: Reference, dt: float) -> Command:
         """One controller tick (SPEC 11). ``t`` is informational (the laws are time invariant)."""
         vals = (*state.pos, *state.vel, *state.euler, *state.omega, *ref.pos, *ref.vel, ref.yaw, ref.yaw_rate, dt)
-        if not all(math.isfinite(v) for v in vals) or not dt > 0.0 or abs(state.euler[1]) >= 1.5:
+        # sum() is finite iff every term is (a cheap all-finite test for the hot path)
+        if not math.isfinite(sum(vals)) or not dt > 0.0 or abs(state.euler[1]) >= 1.5:
             return self._reject()
         try:
             cmd = self._step(state, ref, dt)
         except (ValueError, OverflowError, ZeroDivisionError):
             cmd = None
-        if cmd is None or not all(math.isfinite(v) for v in (*cmd.rotor, cmd.thrust, *cmd.torque, *cmd.rate_sp)):
+        if cmd is None or not math.isfinite(sum((*cmd.rotor, cmd.thrust, *cmd.torque, *cmd.rate_sp))):
             # a finite but absurd input overflowed a fractional power: start the filters afresh
             last = self._last
             self.reset()
@@ -244,12 +253,13 @@ class CascadeController:
             eta_d_dot = (eta_d_dot[0], eta_d_dot[1], eta_d_dot[2] + ref.yaw_rate)
 
         # --- attitude loop, step 3 (3.42)/(3.47)
-        eta_dot = w_inv_mul(phi, theta, w_b)
+        tr = angle_trig(phi, theta)
+        eta_dot = w_inv_mul(tr, w_b)
         e3 = (phi - eta_d[0], theta - eta_d[1], wrap_pi(psi - eta_d[2]))
         w_star = (eta_d_dot[0] - s3[0](e3[0]), eta_d_dot[1] - s3[1](e3[1]), eta_d_dot[2] - s3[2](e3[2]))
         w_d, w_d_dot = self.filt_att.step(w_star, dt)  # (3.49)
         e4 = (eta_dot[0] - w_d[0], eta_dot[1] - w_d[1], eta_dot[2] - w_d[2])
-        cn = coriolis_n(phi, theta, eta_dot, w_b, self.j0) if c.coriolis else (0.0, 0.0, 0.0)
+        cn = coriolis_n(tr, eta_dot, w_b, self.j0) if c.coriolis else (0.0, 0.0, 0.0)
         obs_r = self.obs_rot
         if obs_r is None:
             tau_hat = (0.0, 0.0, 0.0)
@@ -265,7 +275,7 @@ class CascadeController:
 
         # --- normalized -> physical torque (SPEC 6.4): tau_b = J0 (W tau_n) + Jr Om_r (w x e3)
         j0 = self.j0
-        wt = w_mul(phi, theta, tau_n)
+        wt = w_mul(tr, tau_n)
         if c.gyro_comp:
             h = af.rotor_inertia * self._om_r_prev
             gyro = (h * w_b[1], -h * w_b[0], 0.0)
@@ -280,9 +290,7 @@ class CascadeController:
         self._om_r_prev = om_r
 
         # --- observer updates with the applied inputs (SPEC 7.1, 11 step 7)
-        r13 = math.cos(psi) * math.sin(theta) * math.cos(phi) + math.sin(psi) * math.sin(phi)
-        r23 = math.sin(psi) * math.sin(theta) * math.cos(phi) - math.cos(psi) * math.sin(phi)
-        r33 = math.cos(theta) * math.cos(phi)
+        r13, r23, r33 = thrust_axis(tr, psi)
         ta = t_app / m
         trans_model = (ta * r13, ta * r23, ta * r33 - g)
         if c.gyro_comp:
@@ -290,7 +298,7 @@ class CascadeController:
             net = (tq_app[0] - h * w_b[1], tq_app[1] + h * w_b[0], tq_app[2])
         else:
             net = tq_app
-        tau_n_app = w_inv_mul(phi, theta, (net[0] / j0[0], net[1] / j0[1], net[2] / j0[2]))
+        tau_n_app = w_inv_mul(tr, (net[0] / j0[0], net[1] / j0[1], net[2] / j0[2]))
         rot_model = (tau_n_app[0] - cn[0], tau_n_app[1] - cn[1], tau_n_app[2] - cn[2])
         if obs_t is not None:
             if isinstance(obs_t, Afxtdo):
@@ -316,7 +324,7 @@ class CascadeController:
             st.h_hat_trans = tuple(obs_t.h_hat)
             st.h_hat_rot = tuple(obs_r.h_hat)
         st.tilt_limited = limited
-        rate_sp = w_mul(phi, theta, w_d)
+        rate_sp = w_mul(tr, w_d)
         return Command(t_app, tq_app, om, rate_sp, thrust_d, sat, True)
 
 

@@ -9,7 +9,10 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["thrust_axis", "w_mul", "w_inv_mul", "w_dot_mul", "coriolis_n", "thrust_attitude", "wrap_pi"]
+__all__ = ["angle_trig", "thrust_axis", "w_mul", "w_inv_mul", "w_dot_mul", "coriolis_n", "thrust_attitude",
+           "wrap_pi"]
+
+Trig = tuple[float, float, float, float]
 
 _TWO_PI = 2.0 * math.pi
 
@@ -19,25 +22,27 @@ def wrap_pi(a: float) -> float:
     return math.pi - (math.pi - a) % _TWO_PI
 
 
-def thrust_axis(phi: float, theta: float, psi: float) -> tuple[float, float, float]:
+def angle_trig(phi: float, theta: float) -> Trig:
+    """``(cos phi, sin phi, cos theta, sin theta)``, computed once per tick for the functions below."""
+    return (math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta))
+
+
+def thrust_axis(tr: Trig, psi: float) -> tuple[float, float, float]:
     """Third column of R(eta) (2.1): the body z axis in the inertial frame."""
-    cph, sph = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
+    cph, sph, cth, sth = tr
     cps, sps = math.cos(psi), math.sin(psi)
     return (cps * sth * cph + sps * sph, sps * sth * cph - cps * sph, cth * cph)
 
 
-def w_mul(phi: float, theta: float, v: tuple[float, float, float]) -> tuple[float, float, float]:
+def w_mul(tr: Trig, v: tuple[float, float, float]) -> tuple[float, float, float]:
     """``W(eta) v`` with W = [[1, 0, -s_th], [0, c_ph, s_ph c_th], [0, -s_ph, c_ph c_th]] (Euler -> body rates)."""
-    cph, sph = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
+    cph, sph, cth, sth = tr
     return (v[0] - sth * v[2], cph * v[1] + sph * cth * v[2], -sph * v[1] + cph * cth * v[2])
 
 
-def w_inv_mul(phi: float, theta: float, w: tuple[float, float, float]) -> tuple[float, float, float]:
+def w_inv_mul(tr: Trig, w: tuple[float, float, float]) -> tuple[float, float, float]:
     """``W(eta)^-1 w`` (body rates -> Euler-angle rates); valid for |theta| < pi/2."""
-    cph, sph = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
+    cph, sph, cth, sth = tr
     tth = sth / cth
     return (
         w[0] + sph * tth * w[1] + cph * tth * w[2],
@@ -46,11 +51,9 @@ def w_inv_mul(phi: float, theta: float, w: tuple[float, float, float]) -> tuple[
     )
 
 
-def w_dot_mul(phi: float, theta: float, phi_d: float, theta_d: float,
-              v: tuple[float, float, float]) -> tuple[float, float, float]:
+def w_dot_mul(tr: Trig, phi_d: float, theta_d: float, v: tuple[float, float, float]) -> tuple[float, float, float]:
     """``W_dot(eta, eta_dot) v`` (SPEC 1.3)."""
-    cph, sph = math.cos(phi), math.sin(phi)
-    cth, sth = math.cos(theta), math.sin(theta)
+    cph, sph, cth, sth = tr
     return (
         -cth * theta_d * v[2],
         -sph * phi_d * v[1] + (cph * cth * phi_d - sph * sth * theta_d) * v[2],
@@ -58,17 +61,17 @@ def w_dot_mul(phi: float, theta: float, phi_d: float, theta_d: float,
     )
 
 
-def coriolis_n(phi: float, theta: float, eta_dot: tuple[float, float, float],
-               w_b: tuple[float, float, float], j0: tuple[float, float, float]) -> tuple[float, float, float]:
+def coriolis_n(tr: Trig, eta_dot: tuple[float, float, float], w_b: tuple[float, float, float],
+               j0: tuple[float, float, float]) -> tuple[float, float, float]:
     """Normalized Coriolis term ``Cn = W^-1 [W_dot eta_dot + J0^-1 (w_b x J0 w_b)]`` (SPEC 6, E8/E9).
 
     With it the nominal model is exactly ``eta_dd = tau_n - Cn + tau_ext``.
     """
     p, q, r = w_b
     jx, jy, jz = j0
-    wd = w_dot_mul(phi, theta, eta_dot[0], eta_dot[1], eta_dot)
+    wd = w_dot_mul(tr, eta_dot[0], eta_dot[1], eta_dot)
     g = ((jz - jy) * q * r / jx, (jx - jz) * r * p / jy, (jy - jx) * p * q / jz)
-    return w_inv_mul(phi, theta, (wd[0] + g[0], wd[1] + g[1], wd[2] + g[2]))
+    return w_inv_mul(tr, (wd[0] + g[0], wd[1] + g[1], wd[2] + g[2]))
 
 
 def thrust_attitude(u: tuple[float, float, float], psi_r: float, mass: float, gravity: float,
