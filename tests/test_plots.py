@@ -1,0 +1,69 @@
+"""PNG figures of flight logs (paper Figures 2-8 style)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fxt_offboard.plots import envelope, slug, write_plots
+from fxt_offboard.simlog import LOG_FIELDS, FlightLog, FlightMeta
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def make_log(name: str, observer: bool, n: int = 2000) -> FlightLog:
+    t = np.arange(n) * 0.005
+    a = {k: np.zeros((n,) if c == 0 else (n, c)) for k, (c, _) in LOG_FIELDS.items()}
+    a["t"] = t
+    a["pos_ref"][:] = [1.0, 1.0, 2.0]
+    a["pos"] = a["pos_ref"] - np.exp(-t)[:, None]
+    a["euler"][:, 0] = 0.05 * np.sin(2 * np.pi * t)
+    a["euler_des"][:, 0] = 0.05 * np.sin(2 * np.pi * t - 0.1)
+    a["rotor_cmd"] = 400.0 + 5.0 * np.sin(t)[:, None] * np.ones(4)
+    a["d_true_trans"][:, 0] = np.where(t > 3.0, 1.0, 0.0)
+    a["d_hat_trans"] = a["d_true_trans"] * 0.9 if observer else np.full((n, 3), np.nan)
+    a["d_hat_rot"] = np.full((n, 3), np.nan)
+    meta = FlightMeta(controller=name, profile="R", mission="paper", control_dt=0.005, plant_dt=0.005, mass=0.468,
+                      hover_omega=400.0, omega_min=0.0, omega_max=1000.0, extra={"onset_trans": 3.0})
+    return FlightLog(meta=meta, **a)
+
+
+def test_write_plots_produces_non_empty_pngs(tmp_path):
+    # Given two controllers, one with an observer
+    logs = {"AFxTDOBC + Q 0.5 s": make_log("AFxTDOBC + Q 0.5 s", True), "BC": make_log("BC", False)}
+    # When the figures are written into a fresh directory
+    paths = write_plots(logs, tmp_path / "figs")
+    # Then the five comparison figures and one disturbance figure exist as real PNG files
+    names = [p.name for p in paths]
+    assert names == ["positions.png", "attitude.png", "rotors.png", "errors_translational.png",
+                     "errors_rotational.png", "disturbance_afxtdobc_q_0_5_s.png"]
+    for p in paths:
+        assert p.parent == tmp_path / "figs"
+        data = p.read_bytes()
+        assert data[:8] == PNG_MAGIC
+        assert len(data) > 10_000
+
+
+def test_write_plots_without_logs_writes_nothing(tmp_path):
+    assert write_plots({}, tmp_path) == []
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_envelope_keeps_extremes():
+    # Given a 100 000-sample signal with one spike
+    t = np.arange(100_000) * 1e-3
+    y = np.sin(t)
+    y[54_321] = 5.0
+    # When decimated to 1000 buckets
+    td, yd = envelope(t, y, 1000)
+    # Then it has at most 2 points per bucket, stays in time order and keeps the spike and the extremes
+    assert len(td) <= 2001
+    assert np.all(np.diff(td) >= 0)
+    assert yd.max() == 5.0 and yd.min() == y.min()
+    # and short signals pass unchanged
+    ts, ys = envelope(t[:10], y[:10], 1000)
+    assert np.array_equal(ts, t[:10]) and np.array_equal(ys, y[:10])
+
+
+def test_slug():
+    assert slug("ESOBC + Q 0.5 s") == "esobc_q_0_5_s"
+    assert slug("***") == "controller"
