@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import signal
 import sys
 from collections.abc import Sequence
 from dataclasses import replace
@@ -89,6 +90,121 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _load(args: argparse.Namespace):
+    from fxt_offboard.mission import load_mission
+
+    mission = load_mission(args.mission)
+    if getattr(args, "control_rate", None) is not None:
+        mission = replace(mission, control_rate_hz=float(args.control_rate))
+    return mission
+
+
+def cmd_sitl(args: argparse.Namespace) -> int:
+    from fxt_offboard.runner import serve_sitl
+
+    mission = _load(args)
+    stop = {"flag": False}
+
+    def on_term(signum, frame):
+        stop["flag"] = True
+
+    signal.signal(signal.SIGTERM, on_term)
+    signal.signal(signal.SIGINT, on_term)
+    clock = "lockstep" if args.lockstep else f"real time x{args.speed:g}"
+    if not args.quiet:
+        print(f"SITL {mission.name}: {clock}, MAVLink on udp {args.bind}:{args.port} -> {args.remote_port}"
+              + ("" if args.no_gcs else f", GCS {args.bind}:{args.gcs_port} -> {args.gcs_remote_port}"), flush=True)
+    srv = serve_sitl(mission, args.lockstep, args.speed, args.bind, args.port, args.remote_port,
+                     None if args.no_gcs else args.gcs_port, None if args.no_gcs else args.gcs_remote_port,
+                     args.duration, lambda: stop["flag"])
+    c = srv.ap.counters
+    if not args.quiet:
+        print(f"SITL stopped at t = {srv.sim_time:.3f} s: {srv.stats.ticks} ticks, {c.frames_in} frames in, "
+              f"{c.bad_frames} bad, {c.setpoints} setpoints ({c.setpoints_rejected} rejected), "
+              f"{c.commands} commands, {srv.stats.peer_timeouts} lockstep timeouts")
+    return 0
+
+
+def _fly_options(args: argparse.Namespace):
+    from fxt_offboard.offboard import FlyOptions
+
+    return FlyOptions(output=args.output, lockstep=not args.realtime)
+
+
+def cmd_fly(args: argparse.Namespace) -> int:
+    from fxt_offboard.control.gains import load_profile
+    from fxt_offboard.offboard import FlightError
+    from fxt_offboard.runner import fly
+
+    mission = _load(args)
+    profile = load_profile(args.profile)
+    name = _controllers(args.controller)
+    if len(name) != 1:
+        raise ConfigError("", "--controller", "exactly one controller", args.controller)
+    try:
+        out = fly(mission, name[0], profile, _fly_options(args), args.connect, args.tlog,
+                  progress=None if args.quiet else Progress(f"{name[0]} over MAVLink"))
+    except FlightError as exc:
+        print(f"fxt fly: {exc}", file=sys.stderr)
+        if args.tlog:
+            print(f"tlog kept: {args.tlog}", file=sys.stderr)
+        return 1
+    print(f"{out.reason}: {out.ticks} ticks, t = {out.t_end:.2f} s"
+          + (f", tlog {args.tlog}" if args.tlog else ""))
+    if out.periods:
+        from fxt_offboard.metrics import period_jitter
+
+        j = period_jitter(out.periods, mission.control_dt)
+        print(f"control period: mean {j['mean_ms']:.3f} ms, p99 |deviation| {j['p99_dev_ms']:.3f} ms, "
+              f"max {j['max_dev_ms']:.3f} ms over {j['n']} ticks")
+    return 0 if out.completed else 1
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from fxt_offboard.flight_from_tlog import flight_from_tlog
+    from fxt_offboard.metrics import compute_metrics
+    from fxt_offboard.report import metrics_table, write_json
+    from fxt_offboard.runner import run_both
+
+    mission = _load(args)
+    names = _controllers(args.controller)
+    results = {}
+    tmp = tempfile.TemporaryDirectory(prefix="fxt-run-")
+    try:
+        for name in names:
+            if args.tlog and len(names) == 1:
+                tlog = Path(args.tlog)
+            elif args.tlog:
+                tlog = Path(args.tlog).with_name(f"{Path(args.tlog).stem}-{name}.tlog")
+            else:
+                tlog = Path(tmp.name) / f"{name}.tlog"
+            r = run_both(Path(args.mission), name, args.profile, args.output, tlog, lockstep=not args.realtime,
+                         speed=args.speed, quiet=args.quiet)
+            if r.returncode != 0:
+                print(f"fxt run: the flight with {name} failed (exit {r.returncode}); tlog {tlog}", file=sys.stderr)
+                return 1
+            flog = flight_from_tlog(tlog)
+            flog.meta.extra["wall_time_run"] = r.wall_time
+            m = compute_metrics(flog, mission.metrics)
+            m["timing"]["wall_time_s"] = r.wall_time
+            m["timing"]["real_time_factor"] = flog.duration / r.wall_time if r.wall_time > 0 else None
+            results[name] = m
+        print(f"mission {mission.name}, profile {args.profile}, output {args.output}, "
+              f"{'lockstep' if not args.realtime else 'real time'} over MAVLink (metrics from the tlog)")
+        print(metrics_table(results, step_stat="mean"))
+        if args.json:
+            write_json(args.json, results, {"mission": mission.name, "profile": args.profile, "output": args.output,
+                                            "transport": "mavlink-udp", "command": " ".join(["fxt", *sys.argv[1:]])})
+            print(f"metrics written to {args.json}")
+        if args.tlog:
+            print(f"tlog kept: {args.tlog}")
+    finally:
+        tmp.cleanup()
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fxt", description=__doc__)
     p.add_argument("--version", action="version", version=f"fxt-offboard {__version__}")
@@ -104,6 +220,43 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--control-rate", type=float, help="override the mission's control rate [Hz]")
     s.add_argument("-q", "--quiet", action="store_true", help="no progress output")
     s.set_defaults(func=cmd_simulate)
+
+    s = sub.add_parser("sitl", help="serve the bundled SITL autopilot on MAVLink/UDP")
+    s.add_argument("mission", help="mission TOML file (its scenario, airframe, rates and initial state)")
+    g = s.add_mutually_exclusive_group()
+    g.add_argument("--lockstep", dest="lockstep", action="store_true", default=True,
+                   help="simulated time advances when the offboard answers each tick (default)")
+    g.add_argument("--realtime", dest="lockstep", action="store_false", help="real-time clock")
+    s.add_argument("--speed", type=float, default=1.0, help="real-time speed factor")
+    s.add_argument("--bind", default="127.0.0.1", help="bind address (loopback unless asked)")
+    s.add_argument("--port", type=int, default=14580, help="offboard link: local port")
+    s.add_argument("--remote-port", type=int, default=14540, help="offboard link: where to send first")
+    s.add_argument("--gcs-port", type=int, default=18570, help="GCS link: local port")
+    s.add_argument("--gcs-remote-port", type=int, default=14550, help="GCS link: where to send first")
+    s.add_argument("--no-gcs", action="store_true", help="no GCS link")
+    s.add_argument("--duration", type=float, help="stop after this much simulated time [s]")
+    s.add_argument("-q", "--quiet", action="store_true")
+    s.set_defaults(func=cmd_sitl)
+
+    for name, helptext in (("fly", "fly a mission over MAVLink with one controller"),
+                           ("run", "launch the SITL and the offboard, fly, print metrics from the tlog")):
+        s = sub.add_parser(name, help=helptext)
+        s.add_argument("mission", help="mission TOML file")
+        s.add_argument("--controller", default="afxtdobc", help="afxtdobc, esobc, ftbc or bc"
+                       + (" (run: also a comma list or all)" if name == "run" else ""))
+        s.add_argument("--profile", default="recommended", help="gain profile: paper, recommended, or a TOML path")
+        s.add_argument("--output", choices=("motors", "rates"), default="motors",
+                       help="motors: four rotor speeds; rates: body rates + thrust for the autopilot's rate loop")
+        s.add_argument("--tlog", type=Path, help="record every frame (and the controller's internals) here")
+        s.add_argument("--realtime", action="store_true", help="real-time clock instead of lockstep")
+        s.add_argument("-q", "--quiet", action="store_true", help="no progress output")
+        if name == "fly":
+            s.add_argument("--connect", default="udpin:127.0.0.1:14540", help="udpin:HOST:PORT or udpout:HOST:PORT")
+            s.set_defaults(func=cmd_fly)
+        else:
+            s.add_argument("--speed", type=float, default=1.0, help="real-time speed factor (with --realtime)")
+            s.add_argument("--json", type=Path, help="write the metrics as JSON (same schema as simulate)")
+            s.set_defaults(func=cmd_run)
     return p
 
 

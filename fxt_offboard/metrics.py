@@ -321,6 +321,11 @@ def _convergence(t: np.ndarray, err: np.ndarray, d_true: np.ndarray, onset: floa
     }
 
 
+# mean square of d_true below which an axis counts as undisturbed (RMS 1e-6 m/s^2 or rad/s^2: the
+# numerical floor of the truth computation), so no ratio is formed against rounding noise
+_NO_DISTURBANCE_MS = 1e-12
+
+
 def _observer_one(flog: FlightLog, kind: str, window: tuple[float, float],
                   step_times: Sequence[float]) -> dict | None:
     """One observer (``kind`` = "trans" or "rot"); ``None`` when its estimate is all NaN.
@@ -347,9 +352,9 @@ def _observer_one(flog: FlightLog, kind: str, window: tuple[float, float],
         ms_err = np.mean(np.square(err[m]), axis=0)
         ms_true = np.mean(np.square(d_true[m]), axis=0)
         for k, n in enumerate(names):
-            rel[n] = _f(math.sqrt(ms_err[k] / ms_true[k])) if ms_true[k] > 0 else None
+            rel[n] = _f(math.sqrt(ms_err[k] / ms_true[k])) if ms_true[k] > _NO_DISTURBANCE_MS else None
         tot = float(np.sum(ms_true))
-        rel["all"] = _f(math.sqrt(float(np.sum(ms_err)) / tot)) if tot > 0 else None
+        rel["all"] = _f(math.sqrt(float(np.sum(ms_err)) / tot)) if tot > _NO_DISTURBANCE_MS else None
     onset = flog.meta.extra.get(f"onset_{kind}")
     if onset is None:
         conv = _no_convergence(None, None, names)
@@ -414,3 +419,14 @@ def compute_metrics(log: FlightLog, windows: MetricWindows) -> dict:
         "real_time_factor": _f(sim / wall) if wall else None,
     }
     return out
+
+
+def period_jitter(periods: Sequence[float], nominal: float) -> dict:
+    """Timing of a real-time loop: mean period and the p99 / max absolute deviation from ``nominal``
+    (milliseconds)."""
+    p = np.asarray(periods, dtype=float)
+    if p.size == 0:
+        return {"n": 0, "mean_ms": None, "p99_dev_ms": None, "max_dev_ms": None}
+    dev = np.abs(p - nominal) * 1e3
+    return {"n": int(p.size), "mean_ms": float(p.mean() * 1e3), "p99_dev_ms": float(np.percentile(dev, 99)),
+            "max_dev_ms": float(dev.max())}

@@ -21,7 +21,7 @@ from fxt_offboard.simlog import FlightLog, FlightMeta, LogBuffers
 from sitl.disturbances import Tabulated
 from sitl.dynamics import QuadrotorPlant, euler_from_quat
 
-__all__ = ["simulate", "build_plant", "ProgressFn"]
+__all__ = ["simulate", "build_plant", "disturbance_onsets", "ProgressFn"]
 
 log = logging.getLogger(__name__)
 
@@ -35,7 +35,8 @@ def build_plant(mission: Mission) -> QuadrotorPlant:
     return QuadrotorPlant(mission.airframe, sc.inertia_scale, sc.motor_lag, dist)
 
 
-def _onsets(mission: Mission) -> dict[str, float]:
+def disturbance_onsets(mission: Mission) -> dict[str, float]:
+    """Earliest onset of force-type (``onset_trans``) and moment-type (``onset_rot``) disturbances [s]."""
     out: dict[str, float] = {}
     parts = mission.build_disturbance()
     for d in getattr(parts, "parts", (parts,)):
@@ -134,7 +135,7 @@ def simulate(
         omega_max=af.omega_max,
         t_ob_bound=ctrl.t_ob_bound,
         wall_time=wall,
-        extra={**_onsets(mission), "invalid_ticks": ctrl.invalid_ticks, "gravity": g,
+        extra={**disturbance_onsets(mission), "invalid_ticks": ctrl.invalid_ticks, "gravity": g,
                "duration_planned": mission.duration},
     )
     return FlightLog.from_buffers(meta, bufs)

@@ -1,0 +1,468 @@
+"""The offboard process: fly a mission with one of our controllers over MAVLink, the way a companion
+computer flies PX4.
+
+Sequence (PX4/MAVSDK practice): wait for the autopilot's heartbeat; ask for the state stream at the
+control rate (SET_MESSAGE_INTERVAL); stream setpoints before requesting OFFBOARD; switch mode and
+arm, each with COMMAND_ACK handling and retries; fly the mission's references; then land
+(MAV_CMD_NAV_LAND) and wait for the autopilot's auto-disarm.
+
+Two outputs: ``motors`` (the whole cascade, four rotor speeds in SET_ACTUATOR_CONTROL_TARGET group 0)
+and ``rates`` (body rates and collective thrust in SET_ATTITUDE_TARGET for the autopilot's rate loop).
+Every frame sent and received, plus the controller's internals (DEBUG_FLOAT_ARRAY "FXT") and the
+flight's metadata (STATUSTEXT "fxt meta ..."), goes to the tlog.
+"""
+
+from __future__ import annotations
+
+import enum
+import logging
+import struct
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from pymavlink.dialects.v20 import common as mavlink
+
+from fxt_offboard import frames
+from fxt_offboard.control.controllers import CascadeController, Reference, VehicleState
+from fxt_offboard.mission import Mission
+from fxt_offboard.px4 import AutoSub, Main, decode_custom_mode
+from fxt_offboard.telemetry import FXT_ARRAY_ID, FXT_ARRAY_NAME, meta_texts, pack_internals
+from fxt_offboard.transport import wait_readable
+from sitl.dynamics import euler_from_quat
+
+__all__ = ["OffboardClient", "OffboardFlight", "FlyOptions", "FlightOutcome", "FlightError", "split_frames",
+           "COMPANION_COMPID", "state_from_odometry", "Phase"]
+
+log = logging.getLogger(__name__)
+
+M = mavlink
+COMPANION_COMPID = M.MAV_COMP_ID_ONBOARD_COMPUTER  # 191, on the vehicle's own system id
+AUTOPILOT = (1, 1)
+
+
+class FlightError(RuntimeError):
+    """The flight could not be carried out (no autopilot, refused mode/arming, link lost)."""
+
+
+def split_frames(data: bytes) -> list[bytes]:
+    """Cut a datagram into MAVLink 1/2 frames by their headers (tlog entries hold one frame each)."""
+    out = []
+    i, n = 0, len(data)
+    while i < n:
+        magic = data[i]
+        if magic == 0xFD and i + 10 <= n:
+            ln = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
+        elif magic == 0xFE and i + 6 <= n:
+            ln = 8 + data[i + 1]
+        else:
+            out.append(data[i:])
+            break
+        out.append(data[i:i + ln])
+        i += ln
+    return out
+
+
+class _Sink:
+    def __init__(self, client: "OffboardClient"):
+        self.client = client
+
+    def write(self, buf: bytes) -> None:
+        self.client._emit(buf)
+
+
+class OffboardClient:
+    """A MAVLink endpoint for the offboard side: encode/decode, tlog every frame, track the
+    autopilot's heartbeat, acknowledgements and parameters."""
+
+    def __init__(self, endpoint, sysid: int = 1, compid: int = COMPANION_COMPID, tlog=None,
+                 wall: Callable[[], float] = time.monotonic):
+        self.ep = endpoint
+        self.tlog = tlog
+        self.wall = wall
+        self.enc = mavlink.MAVLink(_Sink(self), srcSystem=sysid, srcComponent=compid)
+        self.parser = mavlink.MAVLink(None, srcSystem=sysid, srcComponent=compid)
+        self.parser.robust_parsing = True
+        self.heartbeat = None
+        self.heartbeat_wall: float | None = None
+        self.acks: dict[int, int] = {}
+        self.params: dict[str, float] = {}
+        self.odometry = None
+        self.texts: list[str] = []
+        self.bad_frames = 0
+        self.frames_in = 0
+        self.handlers: dict[str, Callable] = {}
+
+    # -------------------------------------------------------------- io
+    def _emit(self, buf: bytes) -> None:
+        self.ep.send(buf)
+        if self.tlog is not None:
+            self.tlog.write(bytes(buf))
+
+    def log_only(self, msg) -> None:
+        """Pack a message into the tlog without sending it (internal signals, metadata)."""
+        buf = msg.pack(self.enc)
+        self.enc.seq = (self.enc.seq + 1) % 256
+        if self.tlog is not None:
+            self.tlog.write(bytes(buf))
+
+    def send(self, msg) -> None:
+        self.enc.send(msg)
+
+    def poll(self) -> int:
+        """Read and dispatch every waiting datagram; returns the number of messages."""
+        n = 0
+        for data in self.ep.recv_all():
+            if self.tlog is not None:
+                for fr in split_frames(data):
+                    self.tlog.write(fr)
+            e0 = self.parser.total_receive_errors
+            try:
+                msgs = self.parser.parse_buffer(data) or []
+            except (M.MAVError, struct.error, ValueError, IndexError, TypeError):
+                self.bad_frames += 1
+                continue
+            self.bad_frames += self.parser.total_receive_errors - e0
+            for msg in msgs:
+                if msg.get_type() == "BAD_DATA":
+                    self.bad_frames += 1
+                    continue
+                n += 1
+                self.frames_in += 1
+                self._dispatch(msg)
+        return n
+
+    def _dispatch(self, msg) -> None:
+        t = msg.get_type()
+        src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if t == "HEARTBEAT" and src == AUTOPILOT:
+            self.heartbeat = msg
+            self.heartbeat_wall = self.wall()
+        elif t == "COMMAND_ACK" and src == AUTOPILOT:
+            self.acks[msg.command] = msg.result
+        elif t == "ODOMETRY" and src == AUTOPILOT:
+            self.odometry = msg
+        elif t == "PARAM_VALUE" and src == AUTOPILOT:
+            self.params[msg.param_id] = msg.param_value
+        elif t == "STATUSTEXT" and src == AUTOPILOT:
+            txt = msg.text
+            self.texts.append(txt)
+            log.info("autopilot: %s", txt)
+        h = self.handlers.get(t)
+        if h is not None:
+            h(msg)
+
+    def wait(self, timeout: float) -> None:
+        wait_readable([self.ep], timeout)
+
+    # -------------------------------------------------------------- state views
+    @property
+    def armed(self) -> bool:
+        return bool(self.heartbeat and self.heartbeat.base_mode & M.MAV_MODE_FLAG_SAFETY_ARMED)
+
+    @property
+    def mode(self) -> tuple[int, int] | None:
+        return decode_custom_mode(self.heartbeat.custom_mode) if self.heartbeat else None
+
+    def command(self, cmd: int, *params: float) -> None:
+        p = list(params) + [0.0] * (7 - len(params))
+        self.acks.pop(cmd, None)
+        self.send(self.enc.command_long_encode(AUTOPILOT[0], AUTOPILOT[1], cmd, 0, *p))
+
+    def set_interval(self, msg_id: int, interval_s: float) -> None:
+        self.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_s * 1e6)
+
+    def set_param(self, name: str, value: float, param_type: int = M.MAV_PARAM_TYPE_REAL32) -> None:
+        self.params.pop(name, None)
+        self.send(self.enc.param_set_encode(AUTOPILOT[0], AUTOPILOT[1], name.encode(), value, param_type))
+
+
+def state_from_odometry(msg) -> VehicleState:
+    """ODOMETRY (NED / body-FRD velocity and rates) -> the controllers' paper-frame state."""
+    q_ned = tuple(msg.q)
+    q_enu = frames.q_enu_flu_from_ned_frd(q_ned)
+    v_ned = _rotate(q_ned, (msg.vx, msg.vy, msg.vz))  # child frame (body FRD) -> NED
+    return VehicleState(
+        frames.enu_from_ned((msg.x, msg.y, msg.z)),
+        frames.enu_from_ned(v_ned),
+        euler_from_quat(q_enu),
+        frames.flu_from_frd((msg.rollspeed, msg.pitchspeed, msg.yawspeed)),
+    )
+
+
+def _rotate(q, v):
+    w, x, y, z = q
+    return (
+        (1 - 2 * (y * y + z * z)) * v[0] + 2 * (x * y - w * z) * v[1] + 2 * (x * z + w * y) * v[2],
+        2 * (x * y + w * z) * v[0] + (1 - 2 * (x * x + z * z)) * v[1] + 2 * (y * z - w * x) * v[2],
+        2 * (x * z - w * y) * v[0] + 2 * (y * z + w * x) * v[1] + (1 - 2 * (x * x + y * y)) * v[2],
+    )
+
+
+class Phase(enum.Enum):
+    STREAM = "stream"
+    OFFBOARD = "offboard"
+    ARM = "arm"
+    FLY = "fly"
+    LAND = "land"
+    DONE = "done"
+
+
+@dataclass(frozen=True)
+class FlyOptions:
+    output: str = "motors"  # "motors" | "rates"
+    lockstep: bool = True
+    ground_truth: bool = True  # ask the SITL for DEBUG_FLOAT_ARRAY "GT" (ignored by a real autopilot)
+    stream_ticks: int = 10  # setpoints streamed before requesting OFFBOARD
+    connect_timeout: float = 10.0  # s wall: waiting for the first heartbeat / state
+    link_timeout: float = 3.0  # s wall: heartbeat / state loss while flying
+    ack_timeout: float = 0.5  # s (sim time) before a command is retried
+    retries: int = 5
+    land_timeout: float = 30.0  # s sim time for landing and auto-disarm
+
+    def __post_init__(self) -> None:
+        if self.output not in ("motors", "rates"):
+            raise ValueError("output must be 'motors' or 'rates'")
+
+
+@dataclass
+class FlightOutcome:
+    completed: bool
+    reason: str
+    ticks: int = 0
+    t_end: float = 0.0
+    invalid_ticks: int = 0
+    periods: list = field(default_factory=list)  # wall-clock tick periods (real-time mode) [s]
+
+
+class OffboardFlight:
+    """One mission flown by one controller through an :class:`OffboardClient`."""
+
+    def __init__(self, mission: Mission, controller: CascadeController, client: OffboardClient,
+                 options: FlyOptions = FlyOptions(), profile_name: str = "", progress=None,
+                 should_stop: Callable[[], bool] | None = None):
+        self.mission = mission
+        self.ctrl = controller
+        self.client = client
+        self.opt = options
+        self.profile_name = profile_name or controller.profile.name
+        self.progress = progress
+        self.should_stop = should_stop or (lambda: False)
+        af = mission.airframe
+        self.omega_max = af.omega_max
+        self.thrust_max = af.thrust_max
+        self.phase = Phase.STREAM
+        self.ticks = 0
+        self._cmd_sent_t: float | None = None
+        self._tries = 0
+        self._t_land: float | None = None
+        self.land_requested = False
+
+    # -------------------------------------------------------------- setup
+    def connect(self) -> None:
+        c = self.client
+        t0 = c.wall()
+        while c.heartbeat is None:
+            if c.wall() - t0 > self.opt.connect_timeout:
+                raise FlightError(f"no autopilot heartbeat within {self.opt.connect_timeout:g} s")
+            c.wait(0.1)
+            c.poll()
+        dt = self.mission.control_dt
+        c.set_interval(M.MAVLINK_MSG_ID_ODOMETRY, dt)
+        c.set_interval(M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, dt)
+        if self.opt.ground_truth:
+            c.set_param("SIM_GT_ENABLE", 1, M.MAV_PARAM_TYPE_INT32)
+        self._write_meta()
+
+    def _write_meta(self) -> None:
+        af = self.mission.airframe
+        meta = {
+            "controller": self.ctrl.name,
+            "profile": self.profile_name,
+            "mission": self.mission.name,
+            "output": self.opt.output,
+            "control_dt": f"{self.mission.control_dt:.9g}",
+            "plant_dt": f"{self.mission.plant_dt:.9g}",
+            "mass": f"{af.mass:.9g}",
+            "hover_omega": f"{af.hover_omega:.9g}",
+            "omega_min": f"{af.omega_min:.9g}",
+            "omega_max": f"{af.omega_max:.9g}",
+            "gravity": f"{af.gravity:.9g}",
+        }
+        if self.ctrl.t_ob_bound is not None:
+            meta["t_ob_bound"] = f"{self.ctrl.t_ob_bound:.9g}"
+        for k, v in _onsets(self.mission).items():
+            meta[k] = f"{v:.9g}"
+        enc = self.client.enc
+        for line in meta_texts(meta):
+            self.client.log_only(enc.statustext_encode(M.MAV_SEVERITY_INFO, line.encode()))
+
+    # -------------------------------------------------------------- per tick
+    def _setpoint(self, t_us: int, cmd) -> None:
+        c = self.client
+        if self.opt.output == "motors":
+            controls = [min(max(w / self.omega_max, 0.0), 1.0) for w in cmd.rotor] + [0.0] * 4
+            c.send(c.enc.set_actuator_control_target_encode(t_us, 0, AUTOPILOT[0], AUTOPILOT[1], controls))
+        else:
+            rates = frames.frd_from_flu(cmd.rate_sp)
+            thr = min(max(cmd.thrust_sp / self.thrust_max, 0.0), 1.0)
+            mask = M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
+            c.send(c.enc.set_attitude_target_encode(t_us // 1000, AUTOPILOT[0], AUTOPILOT[1], mask,
+                                                    [1.0, 0.0, 0.0, 0.0], rates[0], rates[1], rates[2], thr))
+
+    def _internals(self, t_us: int, ref: Reference, cmd) -> None:
+        st = self.ctrl.status
+        data = pack_internals({
+            "ref_pos": ref.pos, "ref_vel": ref.vel, "ref_yaw": ref.yaw, "ref_yaw_rate": ref.yaw_rate,
+            "euler_des": st.euler_des, "rate_sp": cmd.rate_sp, "thrust_sp": cmd.thrust_sp,
+            "thrust_app": cmd.thrust, "saturated": 1.0 if cmd.saturated else 0.0, "torque": cmd.torque,
+            "d_hat_trans": st.d_hat_trans, "d_hat_rot": st.d_hat_rot, "trans_model": st.trans_model,
+            "rot_model": st.rot_model, "rotor_cmd": cmd.rotor, "valid": 1.0 if cmd.valid else 0.0,
+        })
+        self.client.log_only(self.client.enc.debug_float_array_encode(t_us, FXT_ARRAY_NAME.encode(),
+                                                                        FXT_ARRAY_ID, data))
+
+    def _advance_phase(self, t: float) -> None:
+        c = self.client
+        ph = self.phase
+        if ph == Phase.STREAM and self.ticks >= self.opt.stream_ticks:
+            self.phase = Phase.OFFBOARD
+            self._request(t)
+        elif ph in (Phase.OFFBOARD, Phase.ARM):
+            cmd = M.MAV_CMD_DO_SET_MODE if ph == Phase.OFFBOARD else M.MAV_CMD_COMPONENT_ARM_DISARM
+            res = c.acks.get(cmd)
+            if res == M.MAV_RESULT_ACCEPTED:
+                self._tries = 0
+                self.phase = Phase.ARM if ph == Phase.OFFBOARD else Phase.FLY
+                if self.phase == Phase.ARM:
+                    self._request(t)
+                else:
+                    log.info("armed in OFFBOARD at t = %.3f s", t)
+            elif (res is not None and res != M.MAV_RESULT_IN_PROGRESS) or t - self._cmd_sent_t > self.opt.ack_timeout:
+                if self._tries >= self.opt.retries:
+                    what = "OFFBOARD mode" if ph == Phase.OFFBOARD else "arming"
+                    raise FlightError(f"{what} refused after {self._tries} tries (last result {res})")
+                self._request(t)
+        elif ph == Phase.FLY:
+            if c.mode != (Main.OFFBOARD, 0) and c.heartbeat is not None and self.ticks % 50 == 0:
+                log.warning("autopilot left OFFBOARD (mode %s)", c.mode)
+            if t >= self.mission.duration - 1e-9 or self.land_requested:
+                self.phase = Phase.LAND
+                self._t_land = t
+                c.command(M.MAV_CMD_NAV_LAND)
+        elif ph == Phase.LAND:
+            if not c.armed and t - self._t_land > 0.1:
+                self.phase = Phase.DONE
+            elif t - self._t_land > self.opt.land_timeout:
+                raise FlightError(f"not disarmed {self.opt.land_timeout:g} s after the land command")
+            elif c.mode != (Main.AUTO, AutoSub.LAND) and c.armed and (self.ticks % 100 == 0):
+                c.command(M.MAV_CMD_NAV_LAND)
+
+    def _request(self, t: float) -> None:
+        c = self.client
+        self._tries += 1
+        self._cmd_sent_t = t
+        if self.phase == Phase.OFFBOARD:
+            c.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, Main.OFFBOARD, 0)
+        else:
+            c.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1.0)
+
+    def tick(self, odo) -> None:
+        """Control one tick from an ODOMETRY message (its time_usec is the tick's time)."""
+        t_us = int(odo.time_usec)
+        t = t_us * 1e-6
+        state = state_from_odometry(odo)
+        ref_pos, ref_vel, yaw, yaw_rate = self.mission.reference(t)
+        ref = Reference(ref_pos, ref_vel, yaw, yaw_rate)
+        cmd = self.ctrl.step(t, state, ref, self.mission.control_dt)
+        self._setpoint(t_us, cmd)
+        self._internals(t_us, ref, cmd)
+        self.ticks += 1
+        self._advance_phase(t)
+        if self.progress is not None and self.ticks % 25 == 0:
+            self.progress(min(1.0, t / self.mission.duration))
+
+    # -------------------------------------------------------------- loops
+    def run(self) -> FlightOutcome:
+        self.connect()
+        try:
+            if self.opt.lockstep:
+                self._run_lockstep()
+            else:
+                self._run_realtime()
+        except KeyboardInterrupt:
+            self.land_requested = True
+            log.warning("interrupted: landing")
+            return self._finish_after_interrupt()
+        return FlightOutcome(True, "mission complete", self.ticks, self._t_last, self.ctrl.invalid_ticks,
+                             getattr(self, "periods", []))
+
+    _t_last = 0.0
+
+    def _run_lockstep(self) -> None:
+        c = self.client
+        last_us = None
+        t_wait = c.wall()
+        while self.phase != Phase.DONE:
+            if self.should_stop():
+                self.land_requested = True
+            c.poll()
+            odo = c.odometry
+            if odo is not None and odo.time_usec != last_us:
+                last_us = odo.time_usec
+                self._t_last = odo.time_usec * 1e-6
+                self.tick(odo)
+                t_wait = c.wall()
+                continue
+            if c.wall() - t_wait > self.opt.link_timeout:
+                raise FlightError(f"autopilot silent for {self.opt.link_timeout:g} s (no state, no heartbeat)")
+            c.wait(0.05)
+
+    def _run_realtime(self) -> None:
+        c = self.client
+        dt = self.mission.control_dt
+        t0 = c.wall()
+        k = 0
+        self.periods = []
+        last = None
+        while self.phase != Phase.DONE:
+            if self.should_stop():
+                self.land_requested = True
+            deadline = t0 + (k + 1) * dt
+            while True:
+                rem = deadline - c.wall()
+                if rem <= 0:
+                    break
+                if rem > 0.0015:
+                    c.wait(rem - 0.001)
+                    c.poll()
+            now = c.wall()
+            if last is not None:
+                self.periods.append(now - last)
+            last = now
+            c.poll()
+            k += 1
+            if c.heartbeat_wall is not None and now - c.heartbeat_wall > self.opt.link_timeout:
+                raise FlightError(f"autopilot heartbeat lost for {self.opt.link_timeout:g} s")
+            odo = c.odometry
+            if odo is None:
+                continue
+            self._t_last = odo.time_usec * 1e-6
+            self.tick(odo)
+
+    def _finish_after_interrupt(self) -> FlightOutcome:
+        try:
+            if self.phase in (Phase.FLY, Phase.LAND):
+                self.phase = Phase.FLY
+                self.land_requested = True
+                self._run_lockstep() if self.opt.lockstep else self._run_realtime()
+                return FlightOutcome(False, "interrupted; landed", self.ticks, self._t_last, self.ctrl.invalid_ticks)
+        except KeyboardInterrupt:
+            pass
+        return FlightOutcome(False, "interrupted", self.ticks, self._t_last, self.ctrl.invalid_ticks)
+
+
+def _onsets(mission: Mission) -> dict[str, float]:
+    from fxt_offboard.simulate import disturbance_onsets  # (simulate imports the plant; keep it lazy)
+
+    return disturbance_onsets(mission)

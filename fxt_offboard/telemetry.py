@@ -1,0 +1,82 @@
+"""What our tlogs carry besides standard traffic: the controller's internal signals and the flight's
+metadata, as standard messages (docs/mavlink.md). Shared by the writer (the offboard) and the
+reader (flight_from_tlog)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+__all__ = ["FXT_ARRAY_NAME", "FXT_ARRAY_ID", "FXT_LAYOUT", "FXT_OFFSETS", "META_PREFIX", "pack_internals",
+           "unpack_internals", "meta_texts", "parse_meta_text"]
+
+# DEBUG_FLOAT_ARRAY "FXT" (array_id 1), one per control tick, time_usec = the tick's simulated time.
+# Paper frame (ENU / FLU / ZYX Euler), SI. NaN where a controller has no such signal.
+FXT_ARRAY_NAME = "FXT"
+FXT_ARRAY_ID = 1
+FXT_LAYOUT: tuple[tuple[str, int], ...] = (
+    ("ref_pos", 3),  # position reference ENU [m]
+    ("ref_vel", 3),  # velocity reference ENU [m/s]
+    ("ref_yaw", 1),  # yaw reference ENU [rad]
+    ("ref_yaw_rate", 1),  # [rad/s]
+    ("euler_des", 3),  # prefiltered desired roll, pitch, yaw [rad]
+    ("rate_sp", 3),  # body-rate setpoint FLU [rad/s]
+    ("thrust_sp", 1),  # position loop's collective thrust T_d [N]
+    ("thrust_app", 1),  # thrust after allocation [N]
+    ("saturated", 1),  # 1 when the allocation clipped
+    ("torque", 3),  # applied body torque FLU [N m]
+    ("d_hat_trans", 3),  # translational disturbance estimate [m/s^2]
+    ("d_hat_rot", 3),  # rotational disturbance estimate [rad/s^2]
+    ("trans_model", 3),  # translational observer model acceleration [m/s^2]
+    ("rot_model", 3),  # rotational observer model Euler acceleration [rad/s^2]
+    ("rotor_cmd", 4),  # controller's rotor speeds [rad/s]
+    ("valid", 1),  # 0 when the controller rejected the tick (NaN policy)
+)
+FXT_OFFSETS: dict[str, tuple[int, int]] = {}
+_o = 0
+for _name, _n in FXT_LAYOUT:
+    FXT_OFFSETS[_name] = (_o, _n)
+    _o += _n
+FXT_SIZE = _o
+del _o, _name, _n
+
+META_PREFIX = "fxt meta "
+
+
+def pack_internals(values: Mapping[str, float | Sequence[float]]) -> list[float]:
+    """Fill the 58 floats of DEBUG_FLOAT_ARRAY.data in FXT_LAYOUT order."""
+    out = [math.nan] * 58
+    for name, (o, n) in FXT_OFFSETS.items():
+        v = values.get(name)
+        if v is None:
+            continue
+        if n == 1:
+            out[o] = float(v)
+        else:
+            out[o:o + n] = [float(x) for x in v]
+    return out
+
+
+def unpack_internals(data: Sequence[float]) -> dict[str, tuple[float, ...] | float]:
+    out: dict[str, tuple[float, ...] | float] = {}
+    for name, (o, n) in FXT_OFFSETS.items():
+        out[name] = float(data[o]) if n == 1 else tuple(float(x) for x in data[o:o + n])
+    return out
+
+
+def meta_texts(meta: Mapping[str, object]) -> list[str]:
+    """STATUSTEXT lines ("fxt meta key=value", at most 50 characters each)."""
+    lines = []
+    for k, v in meta.items():
+        s = f"{META_PREFIX}{k}={v}"
+        if len(s) > 50:
+            raise ValueError(f"meta entry too long for STATUSTEXT: {s!r}")
+        lines.append(s)
+    return lines
+
+
+def parse_meta_text(text: str) -> tuple[str, str] | None:
+    if not text.startswith(META_PREFIX) or "=" not in text:
+        return None
+    k, v = text[len(META_PREFIX):].split("=", 1)
+    return k.strip(), v.strip()

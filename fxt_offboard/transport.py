@@ -1,0 +1,154 @@
+"""Datagram transports for MAVLink: UDP on a socket (PX4-style partner adoption) and an in-memory
+pair for tests. A transport moves bytes; it knows nothing of MAVLink."""
+
+from __future__ import annotations
+
+import collections
+import errno
+import logging
+import select
+import socket
+from collections.abc import Sequence
+
+__all__ = ["UdpEndpoint", "MemoryPipe", "wait_readable", "RCVBUF_BYTES"]
+
+log = logging.getLogger(__name__)
+
+RCVBUF_BYTES = 4 * 1024 * 1024  # a stalled reader overflows the default buffer in ~1 s at PX4 rates
+_MAX_DATAGRAM = 65535
+
+
+class UdpEndpoint:
+    """A bound UDP socket that talks to one partner.
+
+    Like PX4's MAVLink UDP link, it sends to ``remote`` until the first datagram arrives and then
+    adopts the sender's address as its partner (``adopt=True``). Loopback by default.
+    """
+
+    def __init__(self, bind: tuple[str, int] = ("127.0.0.1", 14580), remote: tuple[str, int] | None = None,
+                 adopt: bool = True):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
+        self.sock.bind(bind)
+        self.sock.setblocking(False)
+        self.remote = remote
+        self.peer: tuple[str, int] | None = None
+        self.adopt = adopt
+        self.sent = 0
+        self.send_errors = 0
+
+    @property
+    def address(self) -> tuple[str, int]:
+        return self.sock.getsockname()
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def send(self, data: bytes) -> None:
+        dest = self.peer or self.remote
+        if dest is None:
+            return
+        try:
+            self.sock.sendto(data, dest)
+            self.sent += 1
+        except OSError as exc:
+            # nobody listening (ECONNREFUSED on loopback) or a full buffer: a datagram is lost, as on a radio
+            self.send_errors += 1
+            if exc.errno not in (errno.ECONNREFUSED, errno.ENOBUFS, errno.EAGAIN, errno.EHOSTUNREACH):
+                log.debug("send to %s failed: %s", dest, exc)
+
+    def recv_all(self, limit: int = 10000) -> list[bytes]:
+        """Every datagram waiting, without blocking."""
+        out = []
+        for _ in range(limit):
+            try:
+                data, addr = self.sock.recvfrom(_MAX_DATAGRAM)
+            except BlockingIOError:
+                break
+            except OSError as exc:  # ICMP errors surface here on some kernels
+                if exc.errno == errno.ECONNREFUSED:
+                    continue
+                raise
+            if self.adopt and addr != self.peer:
+                self.peer = addr
+            out.append(data)
+        return out
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+class MemoryPipe:
+    """In-memory datagram endpoint; ``a, b = MemoryPipe.pair()`` delivers a.send() to b.recv_all()."""
+
+    def __init__(self) -> None:
+        self.inbox: collections.deque[bytes] = collections.deque()
+        self.other: MemoryPipe | None = None
+        self.sent = 0
+
+    @classmethod
+    def pair(cls) -> tuple["MemoryPipe", "MemoryPipe"]:
+        a, b = cls(), cls()
+        a.other, b.other = b, a
+        return a, b
+
+    def send(self, data: bytes) -> None:
+        if self.other is not None:
+            self.other.inbox.append(bytes(data))
+            self.sent += 1
+
+    def recv_all(self, limit: int = 10000) -> list[bytes]:
+        out = []
+        while self.inbox and len(out) < limit:
+            out.append(self.inbox.popleft())
+        return out
+
+    def fileno(self) -> int:
+        raise OSError("MemoryPipe has no file descriptor")
+
+    def close(self) -> None:
+        self.other = None
+
+
+def wait_readable(endpoints: Sequence, timeout: float) -> bool:
+    """Block up to ``timeout`` seconds until a socket endpoint has data (memory pipes: no wait)."""
+    fds = []
+    for e in endpoints:
+        if isinstance(e, MemoryPipe):
+            if e.inbox:
+                return True
+            continue
+        fds.append(e)
+    if not fds:
+        return False
+    r, _, _ = select.select(fds, [], [], max(0.0, timeout))
+    return bool(r)
+
+
+def endpoint_from_url(url: str) -> UdpEndpoint:
+    """A UDP endpoint from a connection URL.
+
+    ``udpin:HOST:PORT`` (or MAVSDK's ``udp://HOST:PORT``): listen on HOST:PORT and answer whoever
+    talks first (how an offboard computer listens for PX4); ``udpout:HOST:PORT``: send to HOST:PORT
+    from an ephemeral loopback port.
+    """
+    u = url.strip()
+    if u.startswith("udp://"):
+        kind, rest = "udpin", u[len("udp://"):]
+    elif ":" in u:
+        kind, rest = u.split(":", 1)
+    else:
+        raise ValueError(f"connection URL {url!r}: expected udpin:HOST:PORT or udpout:HOST:PORT")
+    host, _, port_s = rest.rpartition(":")
+    host = host or "127.0.0.1"
+    try:
+        port = int(port_s)
+    except ValueError:
+        raise ValueError(f"connection URL {url!r}: port {port_s!r} is not a number") from None
+    if not 0 <= port <= 65535:
+        raise ValueError(f"connection URL {url!r}: port out of range")
+    if kind == "udpin":
+        return UdpEndpoint((host, port), None, adopt=True)
+    if kind == "udpout":
+        return UdpEndpoint(("127.0.0.1", 0), (host, port), adopt=False)
+    raise ValueError(f"connection URL {url!r}: scheme {kind!r} (use udpin or udpout)")
