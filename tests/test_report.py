@@ -86,9 +86,10 @@ def test_table_numbers_match_metrics():
     assert math.isclose(settle, 0.3 * math.log(50 * math.sinh(0.5 / 0.6) / (0.5 / 0.6)), abs_tol=5e-3)
     assert f"{settle:.2f}/-/-/-" in row
     assert "0/-/-/-" in row  # no overshoot
-    # rotor 10 rad/s above hover, no rate, 25 % saturated ticks
-    assert m["effort"]["saturation_frac"] == 0.25
-    assert "10 / 0 / 25.0%" in row
+    # rotor 10 rad/s above hover, no rate, 25 % clipped ticks but no rotor sample at a limit
+    assert m["effort"]["saturated_ticks_frac"] == 0.25
+    assert m["effort"]["saturation_frac"] == 0.0
+    assert "10 / 0 / 0.0%" in row
     # observer 10 % too small: relative error 0.10 translational, 0 rotational (d_true_rot = 0 -> n/a)
     assert "0.10/-" in row
     assert "(T_ob 5.83)" in row
