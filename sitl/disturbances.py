@@ -228,8 +228,9 @@ class Composite(Disturbance):
 class Tabulated(Disturbance):
     """Memoizes a model on the time grid ``k * spacing`` (the plant's RK4 stage times).
 
-    Values on the grid come from the model's vectorized :meth:`values`, computed a chunk at a time;
-    any other time falls through to the model itself, so results never depend on the grid.
+    Values on the grid come from the model's vectorized :meth:`values`, computed a chunk at a time.
+    A time within 1e-9 spacings of a grid point (the rounding of ``k * dt + h / 2``, below 1e-12 s
+    at the plant's spacing) counts as that point; any other time falls through to the model.
     (A speed measure: evaluating the paper's sinusoids at every RK4 stage costs more than the
     rigid-body arithmetic.)
     """
@@ -247,7 +248,7 @@ class Tabulated(Disturbance):
     def value(self, t: float) -> tuple[float, float, float, float, float, float]:
         kf = t * self._inv
         k = int(kf + 0.5) if kf >= 0.0 else -int(-kf + 0.5)
-        if abs(kf - k) > 1e-7:
+        if abs(kf - k) > 1e-9:
             return self.model.value(t)
         i = k - self._k0
         rows = self._rows

@@ -128,6 +128,8 @@ class QuadrotorPlant:
     def clip_command(self, u: Sequence[float]) -> tuple[float, float, float, float]:
         """Rotor-speed command -> what the ESCs can do, [omega_min, omega_max]; non-finite is an error."""
         lo, hi = self.airframe.omega_min, self.airframe.omega_max
+        if not math.isfinite(sum(u)):
+            raise ValueError(f"non-finite rotor command {tuple(u)!r}")
         out = []
         for w in u:
             if lo <= w <= hi:

@@ -38,10 +38,11 @@ def afxtdo_gains(kappa1: float, kappa2: float, r0: float, p: int, q: int, formul
                  r1: float | None = None) -> AfxtdoGains:
     """Observer gains from (3.9)/(3.10) (SPEC 7.2).
 
-    ``formula="fixed"`` (default, errata E2-E4): ``L1 = k1 (1/2)^m``, ``L2 = k2 6^((q-p)/2p) (1/2)^n``,
-    ``r1 = k2 (p+q)/q 2^-n r0^((p-q)/2p)``, adaptive term ``h^(q/p)``, with ``m = (p+q)/2q``,
-    ``n = (p+q)/2p``. ``formula="paper"``: the printed ``6^(2p/(p-q))``, ``2^n r0^((q-p)/2p)`` and ``h^q``.
-    Explicit ``l1``, ``l2``, ``r1`` override the formulas.
+    ``formula="fixed"`` (default, errata E2, E4): ``L1 = k1 (1/2)^m``, ``L2 = k2 6^((q-p)/2p) (1/2)^n``,
+    ``r1 = k2 (p+q)/q 2^-n r0^((p-q)/2p)``, with ``m = (p+q)/2q``, ``n = (p+q)/2p``.
+    ``formula="paper"``: the printed ``6^(2p/(p-q))`` and ``2^n r0^((q-p)/2p)``. The adaptive term is
+    ``h^(q/p)`` in both (erratum E3 is unconditional, SPEC 7.2). Explicit ``l1``, ``l2``, ``r1``
+    override the formulas.
     """
     if not (0 < p < q):
         raise ValueError("need integers 0 < p < q (erratum E1)")
@@ -51,12 +52,10 @@ def afxtdo_gains(kappa1: float, kappa2: float, r0: float, p: int, q: int, formul
         L1 = kappa1 * 0.5**m
         L2 = kappa2 * 6.0 ** ((q - p) / (2 * p)) * 0.5**n
         R1 = kappa2 * (p + q) / q * 2.0 ** (-n) * r0 ** ((p - q) / (2 * p))
-        expo = q / p
     elif formula == "paper":
         L1 = kappa1 * 0.5**m
         L2 = kappa2 * 6.0 ** (2 * p / (p - q)) * 0.5**n
         R1 = kappa2 * (p + q) / q * 2.0**n * r0 ** ((q - p) / (2 * p))
-        expo = float(q)
     else:
         raise ValueError("formula must be 'fixed' or 'paper'")
     return AfxtdoGains(
@@ -65,7 +64,7 @@ def afxtdo_gains(kappa1: float, kappa2: float, r0: float, p: int, q: int, formul
         r0=r0,
         r1=R1 if r1 is None else r1,
         kappa1=kappa1,
-        adapt_exp=expo,
+        adapt_exp=q / p,
         eps=eps,
     )
 
