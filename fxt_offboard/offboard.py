@@ -25,10 +25,11 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from fxt_offboard import frames
 from fxt_offboard.control.controllers import CascadeController, Reference, VehicleState
+from fxt_offboard.fastlink import FastMessage, check_v2, frame_v2, v2_msgid
 from fxt_offboard.mission import Mission
 from fxt_offboard.px4 import AutoSub, Main, decode_custom_mode
 from fxt_offboard.telemetry import FXT_ARRAY_ID, FXT_ARRAY_NAME, meta_texts, pack_internals
-from fxt_offboard.transport import wait_readable
+from fxt_offboard.transport import spin_readable, wait_readable
 from sitl.dynamics import euler_from_quat
 
 __all__ = ["OffboardClient", "OffboardFlight", "FlyOptions", "FlightOutcome", "FlightError", "split_frames",
@@ -39,6 +40,8 @@ log = logging.getLogger(__name__)
 M = mavlink
 COMPANION_COMPID = M.MAV_COMP_ID_ONBOARD_COMPUTER  # 191, on the vehicle's own system id
 AUTOPILOT = (1, 1)
+_FXT_NAME = FXT_ARRAY_NAME.encode()
+SPIN_S = 0.002  # lockstep: poll this long for the next state before blocking (wake-up latency)
 
 
 class FlightError(RuntimeError):
@@ -109,28 +112,72 @@ class OffboardClient:
     def send(self, msg) -> None:
         self.enc.send(msg)
 
+    def send_frame(self, frame: bytes) -> None:
+        """Send an already packed frame (fast path) and log it."""
+        self._emit(frame)
+
+    def log_frame(self, frame: bytes) -> None:
+        if self.tlog is not None:
+            self.tlog.write(frame)
+
     def poll(self) -> int:
-        """Read and dispatch every waiting datagram; returns the number of messages."""
+        """Read and dispatch every waiting datagram; returns the number of messages.
+
+        Every frame goes to the tlog as received. Unsigned MAVLink 2 frames are CRC-checked here;
+        ODOMETRY (every tick) is decoded by the fast path, messages nobody here reads are only
+        logged, the rest (and MAVLink 1 or signed frames) go through pymavlink.
+        """
         n = 0
+        tlog = self.tlog
+        wanted = self._wanted
         for data in self.ep.recv_all():
-            if self.tlog is not None:
-                for fr in split_frames(data):
-                    self.tlog.write(fr)
-            e0 = self.parser.total_receive_errors
-            try:
-                msgs = self.parser.parse_buffer(data) or []
-            except (M.MAVError, struct.error, ValueError, IndexError, TypeError):
+            for fr in split_frames(data):
+                if tlog is not None:
+                    tlog.write(fr)
+                if len(fr) >= 12 and fr[0] == 0xFD and not fr[2] & 0x01 and len(fr) == 12 + fr[1]:
+                    mid = v2_msgid(fr)
+                    cls = M.mavlink_map.get(mid)
+                    if cls is None:
+                        continue  # unknown message: logged, not ours to read
+                    if not check_v2(fr, cls.crc_extra):
+                        self.bad_frames += 1
+                        continue
+                    n += 1
+                    self.frames_in += 1
+                    if mid == _ODO.id and fr[5] == AUTOPILOT[0] and fr[6] == AUTOPILOT[1]:
+                        self.odometry = Odometry(_ODO.unpack(fr[10:-2]))
+                        continue
+                    if mid not in wanted:
+                        continue
+                n += self._parse_slow(fr)
+        return n
+
+    def _parse_slow(self, frame: bytes) -> int:
+        e0 = self.parser.total_receive_errors
+        try:
+            msgs = self.parser.parse_buffer(frame) or []
+        except (M.MAVError, struct.error, ValueError, IndexError, TypeError):
+            self.bad_frames += 1
+            return 0
+        self.bad_frames += self.parser.total_receive_errors - e0
+        k = 0
+        for msg in msgs:
+            if msg.get_type() == "BAD_DATA":
                 self.bad_frames += 1
                 continue
-            self.bad_frames += self.parser.total_receive_errors - e0
-            for msg in msgs:
-                if msg.get_type() == "BAD_DATA":
-                    self.bad_frames += 1
-                    continue
-                n += 1
-                self.frames_in += 1
-                self._dispatch(msg)
-        return n
+            k += 1
+            self._dispatch(msg)
+        return k
+
+    @property
+    def _wanted(self) -> set[int]:
+        ids = {M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_COMMAND_ACK, M.MAVLINK_MSG_ID_PARAM_VALUE,
+               M.MAVLINK_MSG_ID_STATUSTEXT}
+        for name in self.handlers:
+            mid = getattr(M, f"MAVLINK_MSG_ID_{name}", None)
+            if mid is not None:
+                ids.add(mid)
+        return ids
 
     def _dispatch(self, msg) -> None:
         t = msg.get_type()
@@ -175,6 +222,24 @@ class OffboardClient:
     def set_param(self, name: str, value: float, param_type: int = M.MAV_PARAM_TYPE_REAL32) -> None:
         self.params.pop(name, None)
         self.send(self.enc.param_set_encode(AUTOPILOT[0], AUTOPILOT[1], name.encode(), value, param_type))
+
+
+_ODO = FastMessage(M.MAVLink_odometry_message)
+_ACT = FastMessage(M.MAVLink_set_actuator_control_target_message)
+_DFA = FastMessage(M.MAVLink_debug_float_array_message)
+
+
+class Odometry:
+    """The fields of ODOMETRY the offboard reads (decoded by the fast path)."""
+
+    __slots__ = ("time_usec", "x", "y", "z", "q", "vx", "vy", "vz", "rollspeed", "pitchspeed", "yawspeed")
+
+    def __init__(self, v: tuple):
+        self.time_usec = v[0]
+        self.x, self.y, self.z = v[1], v[2], v[3]
+        self.q = (v[4], v[5], v[6], v[7])
+        self.vx, self.vy, self.vz = v[8], v[9], v[10]
+        self.rollspeed, self.pitchspeed, self.yawspeed = v[11], v[12], v[13]
 
 
 def state_from_odometry(msg) -> VehicleState:
@@ -301,8 +366,11 @@ class OffboardFlight:
     def _setpoint(self, t_us: int, cmd) -> None:
         c = self.client
         if self.opt.output == "motors":
-            controls = [min(max(w / self.omega_max, 0.0), 1.0) for w in cmd.rotor] + [0.0] * 4
-            c.send(c.enc.set_actuator_control_target_encode(t_us, 0, AUTOPILOT[0], AUTOPILOT[1], controls))
+            k = 1.0 / self.omega_max
+            controls = [min(max(w * k, 0.0), 1.0) for w in cmd.rotor]
+            # wire order: time_usec, controls[8], group_mlx, target_system, target_component
+            c.send_frame(frame_v2(c.enc, _ACT, _ACT.payload(t_us, *controls, 0.0, 0.0, 0.0, 0.0, 0,
+                                                           AUTOPILOT[0], AUTOPILOT[1])))
         else:
             rates = frames.frd_from_flu(cmd.rate_sp)
             thr = min(max(cmd.thrust_sp / self.thrust_max, 0.0), 1.0)
@@ -319,8 +387,9 @@ class OffboardFlight:
             "d_hat_trans": st.d_hat_trans, "d_hat_rot": st.d_hat_rot, "trans_model": st.trans_model,
             "rot_model": st.rot_model, "rotor_cmd": cmd.rotor, "valid": 1.0 if cmd.valid else 0.0,
         })
-        self.client.log_only(self.client.enc.debug_float_array_encode(t_us, FXT_ARRAY_NAME.encode(),
-                                                                        FXT_ARRAY_ID, data))
+        c = self.client
+        # wire order: time_usec, array_id, name[10], data[58]
+        c.log_frame(frame_v2(c.enc, _DFA, _DFA.payload(t_us, FXT_ARRAY_ID, _FXT_NAME, *data)))
 
     def _advance_phase(self, t: float) -> None:
         c = self.client
@@ -416,7 +485,8 @@ class OffboardFlight:
                 continue
             if c.wall() - t_wait > self.opt.link_timeout:
                 raise FlightError(f"autopilot silent for {self.opt.link_timeout:g} s (no state, no heartbeat)")
-            c.wait(0.05)
+            if not spin_readable([c.ep], SPIN_S):
+                c.wait(0.05)
 
     def _run_realtime(self) -> None:
         c = self.client

@@ -39,21 +39,23 @@ for _name, _n in FXT_LAYOUT:
     _o += _n
 FXT_SIZE = _o
 del _o, _name, _n
+_NANS = {n: (math.nan,) * n for n in range(59)}
 
 META_PREFIX = "fxt meta "
 
 
 def pack_internals(values: Mapping[str, float | Sequence[float]]) -> list[float]:
-    """Fill the 58 floats of DEBUG_FLOAT_ARRAY.data in FXT_LAYOUT order."""
-    out = [math.nan] * 58
-    for name, (o, n) in FXT_OFFSETS.items():
+    """Fill the 58 floats of DEBUG_FLOAT_ARRAY.data in FXT_LAYOUT order (missing names: NaN)."""
+    out: list[float] = []
+    for name, n in FXT_LAYOUT:
         v = values.get(name)
         if v is None:
-            continue
-        if n == 1:
-            out[o] = float(v)
+            out.extend(_NANS[n])
+        elif n == 1:
+            out.append(v)
         else:
-            out[o:o + n] = [float(x) for x in v]
+            out.extend(v)
+    out.extend(_NANS[58 - FXT_SIZE])
     return out
 
 

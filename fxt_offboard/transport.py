@@ -8,9 +8,10 @@ import errno
 import logging
 import select
 import socket
+import time
 from collections.abc import Sequence
 
-__all__ = ["UdpEndpoint", "MemoryPipe", "wait_readable", "RCVBUF_BYTES"]
+__all__ = ["UdpEndpoint", "MemoryPipe", "wait_readable", "spin_readable", "endpoint_from_url", "RCVBUF_BYTES"]
 
 log = logging.getLogger(__name__)
 
@@ -108,6 +109,25 @@ class MemoryPipe:
 
     def close(self) -> None:
         self.other = None
+
+
+def spin_readable(endpoints: Sequence, spin_s: float) -> bool:
+    """Poll (without sleeping) up to ``spin_s`` seconds for data on socket endpoints.
+
+    Lockstep ping-pong between two processes is dominated by the wake-up latency of a blocking
+    wait (a few hundred microseconds on a virtual machine); spinning for about one tick's compute
+    time first keeps the peer's answer on a hot core.
+    """
+    fds = [e for e in endpoints if not isinstance(e, MemoryPipe)]
+    if not fds:
+        return False
+    end = time.perf_counter() + spin_s
+    while True:
+        r, _, _ = select.select(fds, [], [], 0)
+        if r:
+            return True
+        if time.perf_counter() >= end:
+            return False
 
 
 def wait_readable(endpoints: Sequence, timeout: float) -> bool:

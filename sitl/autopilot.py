@@ -19,8 +19,10 @@ from pymavlink.dialects.v20 import common as mavlink
 from pymavlink.generator.mavcrc import x25crc
 
 from fxt_offboard import frames
+from fxt_offboard.fastlink import FastMessage, check_v2, frame_v2, v2_msgid
 from fxt_offboard.px4 import AutoSub, Main, custom_mode, mode_name
-from sitl.params import OBL_ACT_LAND, ParamError, ParamStore
+from sitl.params import OBL_ACT_LAND, ParamError, ParamStore, rate_gains_from
+from sitl.rate_control import RateController
 from sitl.vehicle import (
     AttitudeCommand,
     IdleCommand,
@@ -72,6 +74,66 @@ HOME_LAT, HOME_LON, HOME_ALT = 47.397742, 8.545594, 488.0  # PX4 SITL's default 
 EARTH_R = 6378137.0
 
 
+_F_ODO = FastMessage(M.MAVLink_odometry_message)
+_F_AOS = FastMessage(M.MAVLink_actuator_output_status_message)
+_F_DFA = FastMessage(M.MAVLink_debug_float_array_message)
+_F_SACT = FastMessage(M.MAVLink_set_actuator_control_target_message)
+_F_SATT = FastMessage(M.MAVLink_set_attitude_target_message)
+_NAN21 = (math.nan,) * 21
+_ZERO28 = (0.0,) * 28
+_GT_NAME = GT_ARRAY_NAME.encode()
+
+
+class _FastIn:
+    """A setpoint decoded by the fast path, with the attributes pymavlink's message would have."""
+
+    __slots__ = ("_type", "_sys", "_comp", "__dict__")
+
+    def __init__(self, type_: str, sys_: int, comp: int, fields: dict):
+        self._type, self._sys, self._comp = type_, sys_, comp
+        self.__dict__.update(fields)
+
+    def get_type(self) -> str:
+        return self._type
+
+    def get_srcSystem(self) -> int:  # noqa: N802 (pymavlink's name)
+        return self._sys
+
+    def get_srcComponent(self) -> int:  # noqa: N802
+        return self._comp
+
+
+def _fast_actuator(v: tuple, sys_: int, comp: int) -> _FastIn:
+    return _FastIn("SET_ACTUATOR_CONTROL_TARGET", sys_, comp, {
+        "time_usec": v[0], "controls": v[1:9], "group_mlx": v[9], "target_system": v[10],
+        "target_component": v[11]})
+
+
+def _fast_attitude(v: tuple, sys_: int, comp: int) -> _FastIn:
+    return _FastIn("SET_ATTITUDE_TARGET", sys_, comp, {
+        "time_boot_ms": v[0], "q": v[1:5], "body_roll_rate": v[5], "body_pitch_rate": v[6],
+        "body_yaw_rate": v[7], "thrust": v[8], "target_system": v[9], "target_component": v[10],
+        "type_mask": v[11]})
+
+
+_FAST_IN = {_F_SACT.id: (_F_SACT, _fast_actuator), _F_SATT.id: (_F_SATT, _fast_attitude)}
+
+
+def _split_v2(data: bytes) -> list[bytes] | None:
+    """The datagram's frames if it is nothing but complete unsigned MAVLink 2 frames, else None."""
+    out = []
+    i, n = 0, len(data)
+    while i < n:
+        if data[i] != 0xFD or i + 12 > n or data[i + 2] & 0x01:
+            return None
+        j = i + 12 + data[i + 1]
+        if j > n:
+            return None
+        out.append(data[i:j])
+        i = j
+    return out
+
+
 class Link:
     """One MAVLink peer: its own parser and its own way to send bytes."""
 
@@ -85,18 +147,42 @@ class Link:
 
 
 class _Sink:
-    """File-like target of the encoder: bytes go to one link or to all."""
+    """File-like target of the encoder: bytes go to one link or to all.
+
+    Between :meth:`begin_batch` and :meth:`end_batch` frames are packed into shared datagrams of
+    up to ``BATCH_BYTES`` (as PX4 fills its UDP datagrams), which saves a system call per message.
+    """
+
+    BATCH_BYTES = 1400
 
     def __init__(self, ap: "Autopilot"):
         self.ap = ap
         self.only: Link | None = None
+        self.batch: bytearray | None = None
 
     def write(self, buf: bytes) -> None:
+        if self.batch is not None and self.only is None:
+            if len(self.batch) + len(buf) > self.BATCH_BYTES and self.batch:
+                self._broadcast(bytes(self.batch))
+                self.batch.clear()
+            self.batch += buf
+            return
         if self.only is not None:
             self.only.send(buf)
         else:
-            for link in self.ap.links:
-                link.send(buf)
+            self._broadcast(buf)
+
+    def _broadcast(self, buf: bytes) -> None:
+        for link in self.ap.links:
+            link.send(buf)
+
+    def begin_batch(self) -> None:
+        self.batch = bytearray()
+
+    def end_batch(self) -> None:
+        b, self.batch = self.batch, None
+        if b:
+            self._broadcast(bytes(b))
 
 
 @dataclass
@@ -137,6 +223,9 @@ class Autopilot:
         self.sink = _Sink(self)
         self.enc = mavlink.MAVLink(self.sink, srcSystem=sysid, srcComponent=compid)
         self.counters = Counters()
+        self.fast_input = True  # off when incoming frames must be signed
+        self._handler_map = self._handlers()
+        self._builder_map = self._builders()
         af = vehicle.plant.airframe
         self.omega_max = af.omega_max
         self.thrust_max = af.thrust_max
@@ -170,7 +259,33 @@ class Autopilot:
         return link
 
     def receive(self, link: Link, data: bytes, now: float) -> None:
-        """Parse a datagram from ``link`` and act on every valid message in it."""
+        """Parse a datagram from ``link`` and act on every valid message in it.
+
+        Setpoints in clean unsigned MAVLink 2 datagrams take the fast path (CRC checked here);
+        everything else goes through pymavlink's parser.
+        """
+        frs = _split_v2(data) if self.fast_input else None
+        if frs is not None:
+            for fr in frs:
+                fast = _FAST_IN.get(v2_msgid(fr))
+                if fast is None:
+                    self._receive_slow(link, fr, now)
+                    continue
+                fm, build = fast
+                if not check_v2(fr, fm.crc_extra):
+                    self.counters.bad_frames += 1
+                    continue
+                self.counters.frames_in += 1
+                msg = build(fm.unpack(fr[10:-2]), fr[5], fr[6])
+                try:
+                    self.handle(link, msg, now)
+                except (ValueError, TypeError, OverflowError, struct.error) as exc:
+                    self.counters.bad_frames += 1
+                    log.debug("rejected %s from %s: %s", msg.get_type(), link.name, exc)
+            return
+        self._receive_slow(link, data, now)
+
+    def _receive_slow(self, link: Link, data: bytes, now: float) -> None:
         p = link.parser
         errors0 = p.total_receive_errors
         try:
@@ -201,8 +316,7 @@ class Autopilot:
         return True
 
     def handle(self, link: Link, msg, now: float) -> None:
-        t = msg.get_type()
-        handler = self._handlers().get(t)
+        handler = self._handler_map.get(msg.get_type())
         if handler is not None:
             handler(link, msg, now)
 
@@ -463,7 +577,10 @@ class Autopilot:
         self._send_to(link, self._param_value(name))  # the current value either way (PX4 behaviour)
 
     def _apply_params(self) -> None:
-        self.vehicle.rate_ctrl.set_overrides(self.params) if hasattr(self.vehicle.rate_ctrl, "set_overrides") else None
+        rc = self.vehicle.rate_ctrl
+        gains = rate_gains_from(self.params, rc.gains)
+        if gains != rc.gains:
+            self.vehicle.rate_ctrl = RateController(gains, rc.inertia)
 
     def _on_mission_list(self, link: Link, msg, now: float) -> None:
         if not self._for_us(msg):
@@ -506,7 +623,7 @@ class Autopilot:
         if not math.isfinite(msg_id):
             return M.MAV_RESULT_DENIED
         mid = int(msg_id)
-        if mid not in self._builders():
+        if mid not in self._builder_map:
             return M.MAV_RESULT_UNSUPPORTED
         self.pending_once.append(mid)
         return M.MAV_RESULT_ACCEPTED
@@ -593,8 +710,15 @@ class Autopilot:
         just ended (when SIM_GT_ENABLE), and with ``tick_state`` the tick's ODOMETRY regardless of
         its interval (the lockstep state message, docs/mavlink.md)."""
         now_us = int(round(now * 1e6))
+        self.sink.begin_batch()
+        try:
+            self._publish(now, now_us, tick_state)
+        finally:
+            self.sink.end_batch()
+
+    def _publish(self, now: float, now_us: int, tick_state: bool) -> None:
         if self.params["SIM_GT_ENABLE"] >= 1 and self.last_tick_us is not None:
-            self.enc.send(self._ground_truth(self.last_tick_us))
+            self.sink.write(self._ground_truth(self.last_tick_us))
         self.last_tick_us = now_us
         for mid, iv in self.intervals_us.items():
             if iv <= 0 or (tick_state and mid == M.MAVLINK_MSG_ID_ODOMETRY):
@@ -640,7 +764,7 @@ class Autopilot:
         }
 
     def _send_built(self, mid: int, now: float, link: Link | None = None) -> None:
-        b = self._builders().get(mid)
+        b = self._builder_map.get(mid)
         if b is None:
             return
         msg = b(now)
@@ -648,8 +772,7 @@ class Autopilot:
             if link is not None:
                 link.send(msg)
             else:
-                for lk in self.links:
-                    lk.send(msg)
+                self.sink.write(msg)
             return
         self._send_to(link, msg)
 
@@ -686,13 +809,14 @@ class Autopilot:
         p, v, _, _ = self._ned()
         return self.enc.local_position_ned_encode(int(now * 1e3), p[0], p[1], p[2], v[0], v[1], v[2])
 
-    def _build_odometry(self, now: float):
+    def _build_odometry(self, now: float) -> bytes:
         p, v, q, w = self._ned()
         vb = _rotate_inv(q, v)  # ODOMETRY velocity in the child (body FRD) frame, as PX4 sends it
-        nan21 = [math.nan] * 21
-        return self.enc.odometry_encode(int(round(now * 1e6)), M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD,
-                                        p[0], p[1], p[2], list(q), vb[0], vb[1], vb[2], w[0], w[1], w[2],
-                                        nan21, nan21, 0, M.MAV_ESTIMATOR_TYPE_NAIVE, 100)
+        # wire order: time_usec, x, y, z, q[4], vx, vy, vz, rates[3], pose_cov[21], vel_cov[21],
+        # frame_id, child_frame_id, reset_counter, estimator_type, quality
+        return frame_v2(self.enc, _F_ODO, _F_ODO.payload(
+            int(round(now * 1e6)), p[0], p[1], p[2], *q, vb[0], vb[1], vb[2], w[0], w[1], w[2], *_NAN21, *_NAN21,
+            M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_FRD, 0, M.MAV_ESTIMATOR_TYPE_NAIVE, 100))
 
     def _build_imu(self, now: float):
         v = self.vehicle
@@ -784,9 +908,9 @@ class Autopilot:
         return self.enc.autopilot_version_encode(caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0x46585453,
                                                  [0] * 18)
 
-    def _build_actuator_status(self, now: float):
-        rotor = list(self.vehicle.rotor) + [0.0] * 28
-        return self.enc.actuator_output_status_encode(int(round(now * 1e6)), 4, rotor)
+    def _build_actuator_status(self, now: float) -> bytes:
+        """ACTUATOR_OUTPUT_STATUS with the four actual rotor speeds [rad/s] (airframe order)."""
+        return frame_v2(self.enc, _F_AOS, _F_AOS.payload(int(round(now * 1e6)), 4, *self.vehicle.rotor, *_ZERO28))
 
     def _build_esc_status(self, now: float) -> bytes:
         rpm = [int(round(w * 60.0 / (2.0 * math.pi))) for w in self.vehicle.rotor]
@@ -796,8 +920,9 @@ class Autopilot:
     def _ground_truth(self, tick_us: int):
         """Simulator-only: the plant's true accelerations and external wrench (DEBUG_FLOAT_ARRAY "GT",
         layout GT_LAYOUT, paper frame). A real autopilot has no such message."""
-        data = list(self.vehicle.truth) + [0.0] * (58 - len(self.vehicle.truth))
-        return self.enc.debug_float_array_encode(tick_us, GT_ARRAY_NAME.encode(), GT_ARRAY_ID, data)
+        tr = self.vehicle.truth
+        return frame_v2(self.enc, _F_DFA, _F_DFA.payload(tick_us, GT_ARRAY_ID, _GT_NAME, *tr,
+                                                         *((0.0,) * (58 - len(tr)))))
 
 
 def _rotate_inv(q, v):

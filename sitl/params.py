@@ -7,11 +7,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from pymavlink.dialects.v20 import common as mavlink
 
-__all__ = ["ParamSpec", "ParamError", "ParamStore", "PARAM_SPECS", "OBL_ACT_LAND", "OBL_ACT_HOLD"]
+from sitl.rate_control import RateGains, default_rate_gains
+
+__all__ = ["ParamSpec", "ParamError", "ParamStore", "PARAM_SPECS", "OBL_ACT_LAND", "OBL_ACT_HOLD", "rate_gains_from"]
 
 # COM_OBL_RC_ACT values (PX4): what to do when offboard setpoints stop
 OBL_ACT_LAND = 4
@@ -37,6 +39,8 @@ class ParamSpec:
         return mavlink.MAV_PARAM_TYPE_INT32 if self.is_int else mavlink.MAV_PARAM_TYPE_REAL32
 
 
+_RATE = default_rate_gains()
+
 PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("COM_OF_LOSS_T", 1.0, 0.0, 60.0, doc="offboard setpoint timeout [s]"),
     ParamSpec("COM_OBL_RC_ACT", OBL_ACT_HOLD, 0, 7, True, "offboard-loss action: 4 Land, 5 Hold",
@@ -45,15 +49,10 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     ParamSpec("COM_DISARM_LAND", 2.0, -1.0, 20.0, doc="auto-disarm after landing [s]; <0 off"),
     ParamSpec("MIS_TAKEOFF_ALT", 2.5, 0.5, 100.0, doc="AUTO.TAKEOFF climb above home [m]"),
     ParamSpec("MPC_LAND_SPEED", 0.7, 0.1, 3.0, doc="AUTO.LAND descent speed [m/s]"),
-    ParamSpec("MC_ROLLRATE_P", 0.0, 0.0, 1e4, doc="rate loop P, roll (0 = built-in default) [1/s]"),
-    ParamSpec("MC_ROLLRATE_I", 0.0, 0.0, 1e5, doc="rate loop I, roll (0 = built-in default)"),
-    ParamSpec("MC_ROLLRATE_D", 0.0, 0.0, 1e3, doc="rate loop D, roll (0 = built-in default)"),
-    ParamSpec("MC_PITCHRATE_P", 0.0, 0.0, 1e4, doc="rate loop P, pitch (0 = built-in default) [1/s]"),
-    ParamSpec("MC_PITCHRATE_I", 0.0, 0.0, 1e5, doc="rate loop I, pitch (0 = built-in default)"),
-    ParamSpec("MC_PITCHRATE_D", 0.0, 0.0, 1e3, doc="rate loop D, pitch (0 = built-in default)"),
-    ParamSpec("MC_YAWRATE_P", 0.0, 0.0, 1e4, doc="rate loop P, yaw (0 = built-in default) [1/s]"),
-    ParamSpec("MC_YAWRATE_I", 0.0, 0.0, 1e5, doc="rate loop I, yaw (0 = built-in default)"),
-    ParamSpec("MC_YAWRATE_D", 0.0, 0.0, 1e3, doc="rate loop D, yaw (0 = built-in default)"),
+    *(ParamSpec(f"MC_{axis}RATE_{term}", getattr(_RATE, attr)[i], 0.0, hi,
+                doc=f"rate loop {term}, {axis.lower()} (angular-acceleration form, sitl/rate_control.py)")
+      for i, axis in enumerate(("ROLL", "PITCH", "YAW"))
+      for term, attr, hi in (("P", "kp", 1e3), ("I", "ki", 1e4), ("D", "kd", 1.0))),
     ParamSpec("SIM_GT_ENABLE", 0, 0, 1, True, "publish ground-truth DEBUG_FLOAT_ARRAY every tick (simulator only)"),
     ParamSpec("SIM_SPEED", 1.0, 0.01, 1000.0, doc="real-time speed factor (like PX4_SIM_SPEED_FACTOR); read-only"),
     ParamSpec("SIM_LOCKSTEP", 0, 0, 1, True, "1 when the clock is lockstep; read-only"),
@@ -61,6 +60,15 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
 )
 
 READ_ONLY = frozenset({"SIM_SPEED", "SIM_LOCKSTEP"})
+
+
+def rate_gains_from(params: "ParamStore", base: RateGains) -> RateGains:
+    """``base`` with kp/ki/kd taken from the MC_*RATE_* parameters."""
+    axes = ("ROLL", "PITCH", "YAW")
+    return replace(base,
+                   kp=tuple(params[f"MC_{a}RATE_P"] for a in axes),
+                   ki=tuple(params[f"MC_{a}RATE_I"] for a in axes),
+                   kd=tuple(params[f"MC_{a}RATE_D"] for a in axes))
 
 
 class ParamStore:

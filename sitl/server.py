@@ -26,12 +26,14 @@ from sitl.autopilot import Autopilot, Link
 from sitl.params import ParamStore
 from sitl.position_control import AttitudeController, AttitudeGains, PositionController, PositionGains
 from sitl.rate_control import RateController, default_rate_gains
-from fxt_offboard.transport import wait_readable
+from fxt_offboard.transport import spin_readable, wait_readable
 from sitl.vehicle import Vehicle
 
 __all__ = ["SitlServer", "WallClock", "FakeClock", "build_vehicle"]
 
 log = logging.getLogger(__name__)
+
+SPIN_S = 0.002  # lockstep: poll this long for the peer's answer before blocking (wake-up latency)
 
 
 class WallClock:
@@ -178,6 +180,8 @@ class SitlServer:
                         ap.heartbeat(self.sim_time)
                         ap.publish_tick_state(self.sim_time)
                     self.stats.lockstep_waits += 1
+                    if self.peer_seen and spin_readable(self.endpoints, SPIN_S):
+                        continue
                     self._wait(0.02 if not self.peer_seen else 0.002)
                     if until is not None and until():
                         return

@@ -105,6 +105,7 @@ class Vehicle:
     def reset(self) -> None:
         self.x = list(self.initial_state)
         self.t = 0.0
+        self._steps = 0  # plant steps so far; t = steps * plant_dt (no accumulated rounding)
         self.held = True  # launch hold until the first arming
         self.rotor_cmd = tuple(self.x[13:17])
         self.saturated = False
@@ -154,8 +155,8 @@ class Vehicle:
         h = self.plant_dt
         n = max(1, int(round(dt / h)))
         if self.held:
-            self.t += n * h
-            self.truth = (0.0,) * 6 + tuple(self.plant.disturbance.value(self.t - n * h))
+            self.truth = (0.0,) * 6 + tuple(self.plant.disturbance.value(self.t))
+            self._advance_time(n)
             return
         if isinstance(cmd, MotorsCommand):
             self._record_truth(self.t, cmd.omega)
@@ -163,7 +164,7 @@ class Vehicle:
             self.saturated = any(w <= self.plant.airframe.omega_min or w >= self.plant.airframe.omega_max
                                  for w in cmd.omega)
             self.x = self.plant.advance(self.t, self.x, self.rotor_cmd, h, n)
-            self.t += n * h
+            self._advance_time(n)
             self._ground()
             return
         if isinstance(cmd, IdleCommand):
@@ -191,8 +192,12 @@ class Vehicle:
                 self._record_truth(self.t, om)
             self.rotor_cmd = om
             self.x = self.plant.step(self.t, self.x, om, h)
-            self.t += h
+            self._advance_time(1)
             self._ground()
+
+    def _advance_time(self, n: int) -> None:
+        self._steps += n
+        self.t = self._steps * self.plant_dt
 
     def _record_truth(self, t: float, om: Sequence[float]) -> None:
         d = self.plant.derivatives(t, self.x, om)
