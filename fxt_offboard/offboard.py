@@ -28,7 +28,9 @@ from fxt_offboard.control.controllers import CascadeController, Reference, Vehic
 from fxt_offboard.fastlink import FastMessage, check_v2, frame_v2, v2_msgid
 from fxt_offboard.mission import Mission
 from fxt_offboard.px4 import AutoSub, Main, decode_custom_mode
-from fxt_offboard.telemetry import FXT_ARRAY_ID, FXT_ARRAY_NAME, meta_texts, pack_internals
+from fxt_offboard.flight_from_tlog import meta_texts
+from fxt_offboard.simlog import FlightMeta
+from fxt_offboard.telemetry import FXT_ARRAY_ID, FXT_ARRAY_NAME, pack_internals
 from fxt_offboard.transport import spin_readable, wait_readable
 from sitl.dynamics import euler_from_quat
 
@@ -341,25 +343,14 @@ class OffboardFlight:
 
     def _write_meta(self) -> None:
         af = self.mission.airframe
-        meta = {
-            "controller": self.ctrl.name,
-            "profile": self.profile_name,
-            "mission": self.mission.name,
-            "output": self.opt.output,
-            "control_dt": f"{self.mission.control_dt:.9g}",
-            "plant_dt": f"{self.mission.plant_dt:.9g}",
-            "mass": f"{af.mass:.9g}",
-            "hover_omega": f"{af.hover_omega:.9g}",
-            "omega_min": f"{af.omega_min:.9g}",
-            "omega_max": f"{af.omega_max:.9g}",
-            "gravity": f"{af.gravity:.9g}",
-        }
-        if self.ctrl.t_ob_bound is not None:
-            meta["t_ob_bound"] = f"{self.ctrl.t_ob_bound:.9g}"
-        for k, v in _onsets(self.mission).items():
-            meta[k] = f"{v:.9g}"
+        meta = FlightMeta(
+            controller=self.ctrl.name, profile=self.profile_name, mission=self.mission.name,
+            control_dt=self.mission.control_dt, plant_dt=self.mission.plant_dt, mass=af.mass,
+            hover_omega=af.hover_omega, omega_min=af.omega_min, omega_max=af.omega_max,
+            t_ob_bound=self.ctrl.t_ob_bound, extra=_onsets(self.mission))
+        # mission time is the autopilot's time since boot (the references are flown against it)
         enc = self.client.enc
-        for line in meta_texts(meta):
+        for line in meta_texts(meta, self.opt.output, t0_us=0):
             self.client.log_only(enc.statustext_encode(M.MAV_SEVERITY_INFO, line.encode()))
 
     # -------------------------------------------------------------- per tick
@@ -445,7 +436,8 @@ class OffboardFlight:
         ref = Reference(ref_pos, ref_vel, yaw, yaw_rate)
         cmd = self.ctrl.step(t, state, ref, self.mission.control_dt)
         self._setpoint(t_us, cmd)
-        self._internals(t_us, ref, cmd)
+        if t < self.mission.duration - 1e-9:
+            self._internals(t_us, ref, cmd)  # the mission's ticks only: the record ends with the mission
         self.ticks += 1
         self._advance_phase(t)
         if self.progress is not None and self.ticks % 25 == 0:

@@ -1,14 +1,14 @@
-"""What our tlogs carry besides standard traffic: the controller's internal signals and the flight's
-metadata, as standard messages (docs/mavlink.md). Shared by the writer (the offboard) and the
-reader (flight_from_tlog)."""
+"""What our tlogs carry besides standard traffic, as standard messages (docs/mavlink.md): the
+controller's internal signals and the simulator's ground truth. Shared by the writers (offboard,
+SITL) and the reader (flight_from_tlog); the metadata texts live in flight_from_tlog."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
 
-__all__ = ["FXT_ARRAY_NAME", "FXT_ARRAY_ID", "FXT_LAYOUT", "FXT_OFFSETS", "META_PREFIX", "pack_internals",
-           "unpack_internals", "meta_texts", "parse_meta_text"]
+__all__ = ["FXT_ARRAY_NAME", "FXT_ARRAY_ID", "FXT_LAYOUT", "FXT_OFFSETS", "GT_ARRAY_NAME", "GT_ARRAY_ID",
+           "GT_LAYOUT", "pack_internals", "unpack_internals"]
 
 # DEBUG_FLOAT_ARRAY "FXT" (array_id 1), one per control tick, time_usec = the tick's simulated time.
 # Paper frame (ENU / FLU / ZYX Euler), SI. NaN where a controller has no such signal.
@@ -41,7 +41,10 @@ FXT_SIZE = _o
 del _o, _name, _n
 _NANS = {n: (math.nan,) * n for n in range(59)}
 
-META_PREFIX = "fxt meta "
+# DEBUG_FLOAT_ARRAY "GT" (array_id 1) from the SITL, one per tick (simulator-only ground truth)
+GT_ARRAY_NAME = "GT"
+GT_ARRAY_ID = 1
+GT_LAYOUT = ("acc_enu[3]", "eta_dd[3]", "force_ext_enu[3]", "moment_ext_flu[3]")
 
 
 def pack_internals(values: Mapping[str, float | Sequence[float]]) -> list[float]:
@@ -64,21 +67,3 @@ def unpack_internals(data: Sequence[float]) -> dict[str, tuple[float, ...] | flo
     for name, (o, n) in FXT_OFFSETS.items():
         out[name] = float(data[o]) if n == 1 else tuple(float(x) for x in data[o:o + n])
     return out
-
-
-def meta_texts(meta: Mapping[str, object]) -> list[str]:
-    """STATUSTEXT lines ("fxt meta key=value", at most 50 characters each)."""
-    lines = []
-    for k, v in meta.items():
-        s = f"{META_PREFIX}{k}={v}"
-        if len(s) > 50:
-            raise ValueError(f"meta entry too long for STATUSTEXT: {s!r}")
-        lines.append(s)
-    return lines
-
-
-def parse_meta_text(text: str) -> tuple[str, str] | None:
-    if not text.startswith(META_PREFIX) or "=" not in text:
-        return None
-    k, v = text[len(META_PREFIX):].split("=", 1)
-    return k.strip(), v.strip()

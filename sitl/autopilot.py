@@ -20,6 +20,7 @@ from pymavlink.generator.mavcrc import x25crc
 
 from fxt_offboard import frames
 from fxt_offboard.fastlink import FastMessage, check_v2, frame_v2, v2_msgid
+from fxt_offboard.telemetry import GT_ARRAY_ID, GT_ARRAY_NAME
 from fxt_offboard.px4 import AutoSub, Main, custom_mode, mode_name
 from sitl.params import OBL_ACT_LAND, ParamError, ParamStore, rate_gains_from
 from sitl.rate_control import RateController
@@ -33,16 +34,12 @@ from sitl.vehicle import (
     VehicleCommand,
 )
 
-__all__ = ["Autopilot", "Link", "GT_ARRAY_NAME", "GT_ARRAY_ID", "GT_LAYOUT", "FORCE_DISARM_MAGIC"]
+__all__ = ["Autopilot", "Link", "FORCE_DISARM_MAGIC"]
 
 log = logging.getLogger(__name__)
 
 M = mavlink
 FORCE_DISARM_MAGIC = 21196
-GT_ARRAY_NAME = "GT"  # DEBUG_FLOAT_ARRAY name of the simulator's ground truth
-GT_ARRAY_ID = 1
-# DEBUG_FLOAT_ARRAY.data layout of the ground truth (paper frame: ENU / FLU / ZYX Euler)
-GT_LAYOUT = ("acc_enu", "eta_dd", "force_ext_enu", "moment_ext_flu")
 
 _AUTO_FLAGS = M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
 _POS_FLAGS = M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
@@ -706,30 +703,29 @@ class Autopilot:
         self.enc.send(self.enc.statustext_encode(severity, text.encode()[:50]))
 
     def publish(self, now: float, tick_state: bool = False) -> None:
-        """Once per control tick: every stream due at ``now``, the ground truth of the period that
-        just ended (when SIM_GT_ENABLE), and with ``tick_state`` the tick's ODOMETRY regardless of
-        its interval (the lockstep state message, docs/mavlink.md)."""
+        """Once per control tick. With ``tick_state`` first the tick's ODOMETRY, at once and in a
+        datagram of its own (the lockstep state message, docs/mavlink.md: it is what the offboard is
+        waiting for); then, batched, the ground truth of the period that just ended (when
+        SIM_GT_ENABLE) and every stream due at ``now``."""
         now_us = int(round(now * 1e6))
-        self.sink.begin_batch()
-        try:
-            self._publish(now, now_us, tick_state)
-        finally:
-            self.sink.end_batch()
-
-    def _publish(self, now: float, now_us: int, tick_state: bool) -> None:
-        if self.params["SIM_GT_ENABLE"] >= 1 and self.last_tick_us is not None:
-            self.sink.write(self._ground_truth(self.last_tick_us))
+        prev_us = self.last_tick_us
         self.last_tick_us = now_us
-        for mid, iv in self.intervals_us.items():
-            if iv <= 0 or (tick_state and mid == M.MAVLINK_MSG_ID_ODOMETRY):
-                continue
-            if now + 1e-9 >= self.next_due.get(mid, 0.0):
-                self._send_built(mid, now)
-                nd = self.next_due.get(mid, 0.0) + iv * 1e-6
-                self.next_due[mid] = nd if nd > now else now + iv * 1e-6
-        self._flush_once(now)
         if tick_state:
             self._send_built(M.MAVLINK_MSG_ID_ODOMETRY, now)
+        self.sink.begin_batch()
+        try:
+            if self.params["SIM_GT_ENABLE"] >= 1 and prev_us is not None:
+                self.sink.write(self._ground_truth(prev_us))
+            for mid, iv in self.intervals_us.items():
+                if iv <= 0 or (tick_state and mid == M.MAVLINK_MSG_ID_ODOMETRY):
+                    continue
+                if now + 1e-9 >= self.next_due.get(mid, 0.0):
+                    self._send_built(mid, now)
+                    nd = self.next_due.get(mid, 0.0) + iv * 1e-6
+                    self.next_due[mid] = nd if nd > now else now + iv * 1e-6
+            self._flush_once(now)
+        finally:
+            self.sink.end_batch()
 
     def publish_tick_state(self, now: float) -> None:
         """Resend the current tick's ODOMETRY (a paused lockstep server, for late joiners)."""
@@ -919,7 +915,7 @@ class Autopilot:
 
     def _ground_truth(self, tick_us: int):
         """Simulator-only: the plant's true accelerations and external wrench (DEBUG_FLOAT_ARRAY "GT",
-        layout GT_LAYOUT, paper frame). A real autopilot has no such message."""
+        layout ``GT_LAYOUT``, paper frame). A real autopilot has no such message."""
         tr = self.vehicle.truth
         return frame_v2(self.enc, _F_DFA, _F_DFA.payload(tick_us, GT_ARRAY_ID, _GT_NAME, *tr,
                                                          *((0.0,) * (58 - len(tr)))))

@@ -125,8 +125,8 @@ class SitlServer:
         self.stats.ticks += 1
         k = self.stats.ticks
         self.sim_time = k * self.mission.control_dt  # no accumulated rounding
-        ap.after_step(self.sim_time)
         ap.publish(self.sim_time, tick_state=self.lockstep)
+        ap.after_step(self.sim_time)
 
     # ------------------------------------------------------------------ loops
     def tick_answered(self) -> bool:

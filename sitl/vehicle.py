@@ -113,9 +113,9 @@ class Vehicle:
         self.on_ground = self.x[2] <= self.ground_z + 1e-6
         self.rate_ctrl.reset()
         self.pos_ctrl.reset()
-        # ground truth at the start of the last period: linear acceleration (ENU), Euler-angle
-        # acceleration, external force (ENU, N) and moment (FLU, N m)
-        self.truth: tuple[float, ...] = (0.0,) * 12
+        # ground truth at the start of the last period, computed on demand from (t, state, rotors)
+        self._truth_at: tuple | None = None
+        self._truth: tuple[float, ...] = (0.0,) * 12
 
     # ------------------------------------------------------------------ state views (paper frame)
     @property
@@ -155,7 +155,8 @@ class Vehicle:
         h = self.plant_dt
         n = max(1, int(round(dt / h)))
         if self.held:
-            self.truth = (0.0,) * 6 + tuple(self.plant.disturbance.value(self.t))
+            self._truth_at = None
+            self._truth = (0.0,) * 6 + tuple(self.plant.disturbance.value(self.t))
             self._advance_time(n)
             return
         if isinstance(cmd, MotorsCommand):
@@ -200,13 +201,26 @@ class Vehicle:
         self.t = self._steps * self.plant_dt
 
     def _record_truth(self, t: float, om: Sequence[float]) -> None:
-        d = self.plant.derivatives(t, self.x, om)
-        phi, theta, _ = self.euler
-        tr = angle_trig(phi, theta)
-        eta_dot = w_inv_mul(tr, self.omega)
-        wd = w_dot_mul(tr, eta_dot[0], eta_dot[1], eta_dot)
-        eta_dd = w_inv_mul(tr, (d[10] - wd[0], d[11] - wd[1], d[12] - wd[2]))
-        self.truth = (d[3], d[4], d[5], *eta_dd, *self.plant.disturbance.value(t))
+        # only remember where the period started; the truth is computed when asked for, after the
+        # tick's state has gone out (off the lockstep critical path)
+        self._truth_at = (t, list(self.x), tuple(om))
+
+    @property
+    def truth(self) -> tuple[float, ...]:
+        """Ground truth at the start of the last period: linear acceleration (ENU, m/s^2), Euler-angle
+        acceleration (rad/s^2), external force (ENU, N) and moment (FLU, N m)."""
+        if self._truth_at is not None:
+            t, x, om = self._truth_at
+            self._truth_at = None
+            d = self.plant.derivatives(t, x, om)
+            phi, theta, _ = euler_from_quat(x[6:10])
+            tr = angle_trig(phi, theta)
+            w = (x[10], x[11], x[12])
+            eta_dot = w_inv_mul(tr, w)
+            wd = w_dot_mul(tr, eta_dot[0], eta_dot[1], eta_dot)
+            eta_dd = w_inv_mul(tr, (d[10] - wd[0], d[11] - wd[1], d[12] - wd[2]))
+            self._truth = (d[3], d[4], d[5], *eta_dd, *self.plant.disturbance.value(t))
+        return self._truth
 
     def _ground(self) -> None:
         x = self.x

@@ -13,7 +13,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from fxt_offboard.control.geometry import wrap_pi
-from fxt_offboard.control.sig import smooth_sign
 
 __all__ = ["AfxtdoGains", "afxtdo_gains", "settling_bound", "Afxtdo", "Eso", "eso_betas"]
 
@@ -95,6 +94,8 @@ class Afxtdo:
         self.gains = tuple(gains)
         self.a = a
         self.b = b
+        # per-axis constants unpacked once (hot path)
+        self._k = tuple((g.l1, g.l2, g.eps, g.r0, g.kappa1, g.r1, g.adapt_exp) for g in self.gains)
         self.s_hat: list[float] | None = None
         self.h_hat = [0.0, 0.0, 0.0]
         self._d_hat = (0.0, 0.0, 0.0)
@@ -109,13 +110,15 @@ class Afxtdo:
         if self.s_hat is None:
             self.s_hat = [s[0], s[1], s[2]]
         a, b = self.a, self.b
+        sh, hh, kk = self.s_hat, self.h_hat, self._k
         out = [0.0, 0.0, 0.0]
         for i in range(3):
-            e = s[i] - self.s_hat[i]
+            e = s[i] - sh[i]
             if e != 0.0:
-                g = self.gains[i]
+                l1, l2, eps = kk[i][0], kk[i][1], kk[i][2]
                 ae = abs(e)
-                out[i] = math.copysign(g.l1 * ae**a + g.l2 * ae**b, e) + self.h_hat[i] * smooth_sign(e, g.eps)
+                sgn = math.tanh(e / eps) if eps > 0.0 else math.copysign(1.0, e)
+                out[i] = math.copysign(l1 * ae**a + l2 * ae**b, e) + hh[i] * sgn
         self._d_hat = (out[0], out[1], out[2])
         return self._d_hat
 
@@ -127,11 +130,11 @@ class Afxtdo:
         sh = self.s_hat
         hh = self.h_hat
         for i in range(3):
-            g = self.gains[i]
+            _, _, _, r0, kappa1, r1, expo = self._k[i]
             e = s[i] - sh[i]
             sh[i] += dt * (model[i] + d[i])
             h = hh[i]
-            h += dt * (g.r0 * abs(e) - g.kappa1 * h - g.r1 * h**g.adapt_exp)
+            h += dt * (r0 * abs(e) - kappa1 * h - r1 * h**expo)
             hh[i] = h if h > 0.0 else 0.0
 
 

@@ -61,15 +61,23 @@ def stabilizer(kind: str, *, k: float, b: float = 0.0, a: float = 0.6, b_exp: fl
         def lin(e: float) -> float:
             return k * e
         return lin
-    sub = SigLinearZone(a, delta)
+    if not delta >= 0.0:
+        raise ValueError("delta must be >= 0")
+    # linear zone folded into the closure: this runs 12 times per controller tick
+    k_lin = k * delta ** (a - 1.0) if delta > 0.0 else 0.0
+    copysign = math.copysign
     if kind == "power":
         def power(e: float) -> float:
-            return k * sub(e)
+            ae = abs(e)
+            if ae < delta:
+                return k_lin * e
+            return copysign(k * ae**a, e)
         return power
     if kind == "fxt":
         def fxt(e: float) -> float:
-            if e == 0.0:
-                return 0.0
-            return k * sub(e) + b * math.copysign(abs(e) ** b_exp, e)
+            ae = abs(e)
+            if ae < delta:
+                return k_lin * e + copysign(b * ae**b_exp, e)
+            return copysign(k * ae**a + b * ae**b_exp, e)
         return fxt
     raise ValueError(f"unknown stabilizer kind {kind!r}")
