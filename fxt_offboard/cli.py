@@ -157,7 +157,9 @@ def cmd_fly(args: argparse.Namespace) -> int:
         j = period_jitter(out.periods, mission.control_dt)
         print(f"control period: mean {j['mean_ms']:.3f} ms, p99 |deviation| {j['p99_dev_ms']:.3f} ms, "
               f"max {j['max_dev_ms']:.3f} ms over {j['n']} ticks")
-    return 0 if out.completed else 1
+    if out.completed:
+        return 0
+    return 130 if out.reason.startswith("interrupted") else 1
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -182,8 +184,13 @@ def cmd_run(args: argparse.Namespace) -> int:
                 tlog = Path(tmp.name) / f"{name}.tlog"
             r = run_both(Path(args.mission), name, args.profile, args.output, tlog, lockstep=not args.realtime,
                          speed=args.speed, quiet=args.quiet)
+            if r.returncode == 130:
+                print(f"fxt run: interrupted; tlog kept: {tlog}" if args.tlog else "fxt run: interrupted",
+                      file=sys.stderr)
+                return 130
             if r.returncode != 0:
-                print(f"fxt run: the flight with {name} failed (exit {r.returncode}); tlog {tlog}", file=sys.stderr)
+                print(f"fxt run: the flight with {name} failed (exit {r.returncode})"
+                      + (f"; tlog kept: {tlog}" if args.tlog else ""), file=sys.stderr)
                 return 1
             flog = flight_from_tlog(tlog)
             flog.meta.extra["wall_time_run"] = r.wall_time

@@ -19,7 +19,7 @@ from pathlib import Path
 from fxt_offboard.control.controllers import make_controller
 from fxt_offboard.control.gains import Profile
 from fxt_offboard.mission import Mission
-from fxt_offboard.offboard import FlightError, FlightOutcome, FlyOptions, OffboardClient, OffboardFlight
+from fxt_offboard.offboard import FlightOutcome, FlyOptions, OffboardClient, OffboardFlight
 from fxt_offboard.tlog import TlogWriter
 from fxt_offboard.transport import UdpEndpoint, endpoint_from_url
 
@@ -100,7 +100,9 @@ def run_both(mission_path: Path, controller: str, profile: str, output: str, tlo
                *(["--realtime"] if not lockstep else []), *(["-q"] if quiet else []), *extra_fly_args]
     env = dict(os.environ)
     t0 = time.perf_counter()
-    sitl = subprocess.Popen(sitl_cmd, env=env, stdin=subprocess.DEVNULL)
+    # the SITL gets its own session so a Ctrl-C at the terminal reaches only the offboard, which then
+    # lands the vehicle on a still running autopilot; the SITL is stopped afterwards
+    sitl = subprocess.Popen(sitl_cmd, env=env, stdin=subprocess.DEVNULL, start_new_session=True)
     try:
         off = subprocess.Popen(fly_cmd, env=env, stdin=subprocess.DEVNULL)
         try:
@@ -118,5 +120,3 @@ def run_both(mission_path: Path, controller: str, profile: str, output: str, tlo
                 sitl.wait()
     return RunResult(rc, tlog, time.perf_counter() - t0, sitl.returncode)
 
-
-__all__ += ["FlightError"]
