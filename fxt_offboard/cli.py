@@ -212,6 +212,121 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_compare(args: argparse.Namespace) -> int:
+    from fxt_offboard.compare import compare
+    from fxt_offboard.control.gains import load_profile, profile_path
+    from fxt_offboard.report import metrics_table
+
+    mission = _load(args)
+    profile = load_profile(args.profile)
+    out = args.out or Path("report") / f"{mission.name}-{profile.name}"
+    names = _controllers(args.controller)
+
+    def progress(name: str):
+        return None if args.quiet else Progress(f"{name} on {mission.name}")
+
+    results = compare(mission, profile, names, out, " ".join(["fxt", *sys.argv[1:]]),
+                      profile_file=profile_path(args.profile), plots=not args.no_plots, progress=progress)
+    print(metrics_table(results, step_stat="mean"))
+    print(f"report written to {out}/ (metrics.md, metrics.json, command.txt"
+          + ("" if args.no_plots else ", PNG figures") + ")")
+    return 0
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    from fxt_offboard.tlog import read_tlog
+
+    path = Path(args.tlog)
+    if not path.exists():
+        raise ConfigError(str(path), "", "an existing tlog file", "no such file")
+    if path.is_dir():
+        raise ConfigError(str(path), "", "a tlog file", "a directory")
+    contents = read_tlog(path)
+    if args.to:
+        return _replay_restream(args, contents)
+    if args.rerun:
+        return _replay_rerun(args, contents)
+    from fxt_offboard import replay
+
+    summary = replay.summarize(contents)
+    print(replay.format_summary(summary))
+    if summary.get("is_fxt"):
+        from fxt_offboard.flight_from_tlog import flight_from_tlog
+        from fxt_offboard.metrics import compute_metrics
+        from fxt_offboard.mission import MetricWindows
+        from fxt_offboard.report import metrics_table, write_json
+
+        try:
+            flog = flight_from_tlog(contents)
+        except ValueError as exc:
+            print(f"(no flight record: {exc})")
+            flog = None
+        if flog is not None:
+            windows = _windows_for(args, flog, MetricWindows)
+            m = compute_metrics(flog, windows)
+            print(metrics_table({flog.meta.controller: m}, step_stat="mean"))
+            if args.json:
+                write_json(args.json, {flog.meta.controller: m}, {"mission": flog.meta.mission,
+                                                                   "profile": flog.meta.profile,
+                                                                   "source": str(path)})
+                print(f"metrics written to {args.json}")
+            if args.plot:
+                from fxt_offboard.plots import write_plots
+
+                write_plots({flog.meta.controller: flog}, args.plot)
+    if args.plot:
+        paths = replay.write_generic_plots(contents, args.plot)
+        print(f"plots written to {args.plot} ({len(paths)} generic)")
+    if args.csv:
+        paths = replay.export_csv(contents, args.csv)
+        print(f"{len(paths)} CSV tables written to {args.csv}")
+    return _damage_report(path, contents)
+
+
+def _damage_report(path: Path, contents) -> int:
+    """Say what was skipped; exit 3 only when the file held no MAVLink frame at all."""
+    st = contents.stats
+    if st.frames == 0:
+        print(f"fxt replay: {path}: no MAVLink frames found ({st.bytes_total} bytes, not a tlog?)", file=sys.stderr)
+        return 3
+    if st.bytes_skipped or st.truncated_tail or st.bad_crc:
+        print(f"fxt replay: {path}: damaged log: {st.bytes_skipped} bytes skipped, {st.bad_crc} frames with a bad "
+              f"CRC, {st.truncated_tail} bytes of truncated tail; all {st.frames} valid frames were used",
+              file=sys.stderr)
+    return 0
+
+
+def _windows_for(args: argparse.Namespace, flog, windows_cls):
+    """The mission's metric windows when the mission file is given (or found by name), else defaults."""
+    from fxt_offboard.mission import load_mission
+
+    if args.mission:
+        return load_mission(args.mission).metrics
+    cand = Path(__file__).resolve().parents[1] / "missions" / f"{flog.meta.mission}.toml"
+    if cand.exists():
+        return load_mission(cand).metrics
+    return windows_cls()
+
+
+def _replay_restream(args: argparse.Namespace, contents) -> int:
+    from fxt_offboard.restream import restream_to_url
+
+    speed = None if args.speed == "max" else float(args.speed)
+    prog = None if args.quiet else Progress(f"re-streaming {args.tlog}")
+    stats = restream_to_url(contents, args.to, speed, progress=prog)
+    print(f"re-streamed {stats.frames} frames ({stats.bytes} bytes) in {stats.wall_time:.2f} s"
+          + (" (interrupted)" if getattr(stats, "interrupted", False) else ""))
+    return 130 if getattr(stats, "interrupted", False) else 0
+
+
+def _replay_rerun(args: argparse.Namespace, contents) -> int:
+    from fxt_offboard.rerun import rerun
+
+    report = rerun(contents, args.controller, args.profile)
+    print(report.format())
+    return 0 if report.identical else 4
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="fxt", description=__doc__)
     p.add_argument("--version", action="version", version=f"fxt-offboard {__version__}")
@@ -264,6 +379,30 @@ def build_parser() -> argparse.ArgumentParser:
             s.add_argument("--speed", type=float, default=1.0, help="real-time speed factor (with --realtime)")
             s.add_argument("--json", type=Path, help="write the metrics as JSON (same schema as simulate)")
             s.set_defaults(func=cmd_run)
+
+    s = sub.add_parser("compare", help="every controller on a mission: report folder (Markdown, JSON, PNGs)")
+    s.add_argument("mission", help="mission TOML file")
+    s.add_argument("--profile", default="recommended", help="gain profile: paper, recommended, or a TOML path")
+    s.add_argument("--controller", default="all", help="afxtdobc, esobc, ftbc, bc, a comma list, or all")
+    s.add_argument("--out", type=Path, help="report folder (default report/MISSION-PROFILE)")
+    s.add_argument("--control-rate", type=float, help="override the mission's control rate [Hz]")
+    s.add_argument("--no-plots", action="store_true", help="tables only")
+    s.add_argument("-q", "--quiet", action="store_true")
+    s.set_defaults(func=cmd_compare)
+
+    s = sub.add_parser("replay", help="summarize, plot, export, re-stream or re-run a tlog (ours or any)")
+    s.add_argument("tlog", help="a .tlog file")
+    s.add_argument("--plot", type=Path, help="write PNG figures into this folder")
+    s.add_argument("--csv", type=Path, help="write one CSV table per message type into this folder")
+    s.add_argument("--json", type=Path, help="our tlogs: write the metrics as JSON")
+    s.add_argument("--mission", help="our tlogs: the mission file for the metric windows")
+    s.add_argument("--to", help="re-stream the log to a MAVLink client: udpout:HOST:PORT")
+    s.add_argument("--speed", default="1", help="re-stream speed: 1, N, or max")
+    s.add_argument("--rerun", action="store_true", help="feed the logged states into a controller and compare")
+    s.add_argument("--controller", help="with --rerun: controller (default: the one that flew)")
+    s.add_argument("--profile", help="with --rerun: gain profile (default: the one that flew)")
+    s.add_argument("-q", "--quiet", action="store_true")
+    s.set_defaults(func=cmd_replay)
     return p
 
 

@@ -26,6 +26,7 @@ __all__ = [
     "FtbcGains",
     "EsoGains",
     "load_profile",
+    "profile_path",
     "bundled_profiles",
 ]
 
@@ -147,13 +148,17 @@ def bundled_profiles() -> list[str]:
     return sorted(p.name[:-5] for p in d.iterdir() if p.name.endswith(".toml"))
 
 
-def load_profile(name_or_path: str | Path) -> Profile:
-    """A bundled profile by name (``paper``, ``recommended``) or a TOML file by path."""
+def profile_path(name_or_path: str | Path) -> Path:
+    """The file behind a bundled profile name (``paper``, ``recommended``) or a TOML path."""
     s = str(name_or_path)
     if s.endswith(".toml"):
-        path = Path(s)
-    elif s in bundled_profiles():
-        path = Path(str(resources.files("fxt_offboard.control") / "profiles" / f"{s}.toml"))
-    else:
-        raise ConfigError("", "profile", f"one of {bundled_profiles()} or a .toml path", s)
+        return Path(s)
+    if s in bundled_profiles():
+        return Path(str(resources.files("fxt_offboard.control") / "profiles" / f"{s}.toml"))
+    raise ConfigError("", "profile", f"one of {bundled_profiles()} or a .toml path", s)
+
+
+def load_profile(name_or_path: str | Path) -> Profile:
+    """A bundled profile by name (``paper``, ``recommended``) or a TOML file by path."""
+    path = profile_path(name_or_path)
     return from_table(Profile, load_toml(path), str(path))
