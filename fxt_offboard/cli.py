@@ -116,19 +116,33 @@ def cmd_sitl(args: argparse.Namespace) -> int:
               + ("" if args.no_gcs else f", GCS {args.bind}:{args.gcs_port} -> {args.gcs_remote_port}"), flush=True)
     srv = serve_sitl(mission, args.lockstep, args.speed, args.bind, args.port, args.remote_port,
                      None if args.no_gcs else args.gcs_port, None if args.no_gcs else args.gcs_remote_port,
-                     args.duration, lambda: stop["flag"])
+                     args.duration, lambda: stop["flag"], signing_key=_key(args),
+                     allow_sysids=tuple(args.allow_sysid or ()))
     c = srv.ap.counters
     if not args.quiet:
         print(f"SITL stopped at t = {srv.sim_time:.3f} s: {srv.stats.ticks} ticks, {c.frames_in} frames in, "
               f"{c.bad_frames} bad, {c.setpoints} setpoints ({c.setpoints_rejected} rejected), "
-              f"{c.commands} commands, {srv.stats.peer_timeouts} lockstep timeouts")
+              f"{c.commands} commands, {c.stranger_ignored + c.foreign_ignored} ignored (not ours / not for us), "
+              f"{srv.ap.unsigned_rejected} unsigned or badly signed, {srv.stats.peer_timeouts} lockstep timeouts")
     return 0
 
 
 def _fly_options(args: argparse.Namespace):
     from fxt_offboard.offboard import FlyOptions
 
-    return FlyOptions(output=args.output, lockstep=not args.realtime)
+    # a separate process flies against a separate SITL process: busy-poll in lockstep
+    return FlyOptions(output=args.output, lockstep=not args.realtime, spin=True)
+
+
+def _key(args: argparse.Namespace) -> bytes | None:
+    from fxt_offboard.signing import SigningError, load_key
+
+    if not getattr(args, "signing_key", None):
+        return None
+    try:
+        return load_key(args.signing_key)
+    except SigningError as exc:
+        raise ConfigError(str(args.signing_key), "--signing-key", "32 raw bytes or a passphrase", str(exc)) from None
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
@@ -143,7 +157,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
         raise ConfigError("", "--controller", "exactly one controller", args.controller)
     try:
         out = fly(mission, name[0], profile, _fly_options(args), args.connect, args.tlog,
-                  progress=None if args.quiet else Progress(f"{name[0]} over MAVLink"))
+                  progress=None if args.quiet else Progress(f"{name[0]} over MAVLink"), signing_key=_key(args))
     except FlightError as exc:
         print(f"fxt fly: {exc}", file=sys.stderr)
         if args.tlog:
@@ -182,8 +196,9 @@ def cmd_run(args: argparse.Namespace) -> int:
                 tlog = Path(args.tlog).with_name(f"{Path(args.tlog).stem}-{name}.tlog")
             else:
                 tlog = Path(tmp.name) / f"{name}.tlog"
+            _key(args)  # a bad key file fails here, before two processes start
             r = run_both(Path(args.mission), name, args.profile, args.output, tlog, lockstep=not args.realtime,
-                         speed=args.speed, quiet=args.quiet)
+                         speed=args.speed, quiet=args.quiet, signing_key_file=args.signing_key)
             if r.returncode == 130:
                 print(f"fxt run: interrupted; tlog kept: {tlog}" if args.tlog else "fxt run: interrupted",
                       file=sys.stderr)
@@ -357,6 +372,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--gcs-remote-port", type=int, default=14550, help="GCS link: where to send first")
     s.add_argument("--no-gcs", action="store_true", help="no GCS link")
     s.add_argument("--duration", type=float, help="stop after this much simulated time [s]")
+    s.add_argument("--signing-key", type=Path, help="MAVLink 2 signing: key file (32 bytes or a passphrase)")
+    s.add_argument("--allow-sysid", type=int, action="append",
+                   help="also obey commands from this system id (default: 1, 245, 255)")
     s.add_argument("-q", "--quiet", action="store_true")
     s.set_defaults(func=cmd_sitl)
 
@@ -371,6 +389,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="motors: four rotor speeds; rates: body rates + thrust for the autopilot's rate loop")
         s.add_argument("--tlog", type=Path, help="record every frame (and the controller's internals) here")
         s.add_argument("--realtime", action="store_true", help="real-time clock instead of lockstep")
+        s.add_argument("--signing-key", type=Path, help="MAVLink 2 signing: key file (32 bytes or a passphrase)")
         s.add_argument("-q", "--quiet", action="store_true", help="no progress output")
         if name == "fly":
             s.add_argument("--connect", default="udpin:127.0.0.1:14540", help="udpin:HOST:PORT or udpout:HOST:PORT")

@@ -10,6 +10,7 @@ to pymavlink.
 
 from __future__ import annotations
 
+import hashlib
 import struct
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -60,12 +61,21 @@ class FastMessage:
 
 
 def frame_v2(enc, msg: FastMessage, payload: bytes) -> bytes:
-    """An unsigned MAVLink 2 frame from ``enc``'s system/component ids, advancing ``enc.seq``."""
-    hdr = _HDR.pack(0xFD, len(payload), 0, 0, enc.seq, enc.srcSystem, enc.srcComponent,
+    """A MAVLink 2 frame from ``enc``'s system/component ids, advancing ``enc.seq``; signed with
+    ``enc``'s key when ``enc`` signs its outgoing messages (same link id and timestamp counter)."""
+    signing = enc.signing
+    signed = bool(signing.sign_outgoing)
+    hdr = _HDR.pack(0xFD, len(payload), 0x01 if signed else 0, 0, enc.seq, enc.srcSystem, enc.srcComponent,
                     msg.id & 0xFFFF, msg.id >> 16)
     enc.seq = (enc.seq + 1) & 0xFF
     body = hdr + payload
-    return body + _CRC.pack(crc16(msg.crc_extra_b, crc16(body[1:])))
+    frame = body + _CRC.pack(crc16(msg.crc_extra_b, crc16(body[1:])))
+    if signed:
+        # MAVLink 2 signature: link id, 48-bit timestamp, first 6 bytes of sha256(key + frame + both)
+        tail = struct.pack("<BQ", signing.link_id, signing.timestamp)[:7]
+        signing.timestamp += 1
+        frame += tail + hashlib.sha256(signing.secret_key + frame + tail).digest()[:6]
+    return frame
 
 
 def v2_msgid(frame: bytes) -> int:

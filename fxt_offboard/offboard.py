@@ -29,6 +29,7 @@ from fxt_offboard.fastlink import FastMessage, check_v2, frame_v2, v2_msgid
 from fxt_offboard.mission import Mission
 from fxt_offboard.px4 import AutoSub, Main, decode_custom_mode
 from fxt_offboard.flight_from_tlog import meta_texts
+from fxt_offboard.signing import enable_signing
 from fxt_offboard.simlog import FlightMeta
 from fxt_offboard.telemetry import FXT_ARRAY_ID, FXT_ARRAY_NAME, pack_internals
 from fxt_offboard.transport import spin_readable, wait_readable
@@ -81,7 +82,7 @@ class OffboardClient:
     autopilot's heartbeat, acknowledgements and parameters."""
 
     def __init__(self, endpoint, sysid: int = 1, compid: int = COMPANION_COMPID, tlog=None,
-                 wall: Callable[[], float] = time.monotonic):
+                 wall: Callable[[], float] = time.monotonic, signing_key: bytes | None = None):
         self.ep = endpoint
         self.tlog = tlog
         self.wall = wall
@@ -93,10 +94,21 @@ class OffboardClient:
         self.acks: dict[int, int] = {}
         self.params: dict[str, float] = {}
         self.odometry = None
+        self.odometry_repeats = 0  # the same tick's state received again (lockstep resend)
         self.texts: list[str] = []
         self.bad_frames = 0
         self.frames_in = 0
         self.handlers: dict[str, Callable] = {}
+        self.signed = signing_key is not None
+        if signing_key is not None:
+            # sign what we send, ignore what is not signed with our key (counted by pymavlink)
+            enable_signing(self.enc, signing_key, sign_outgoing=True)
+            enable_signing(self.parser, signing_key, sign_outgoing=False)
+
+    @property
+    def unsigned_rejected(self) -> int:
+        sg = self.parser.signing
+        return sg.reject_count + sg.badsig_count if self.signed else 0
 
     # -------------------------------------------------------------- io
     def _emit(self, buf: bytes) -> None:
@@ -136,7 +148,7 @@ class OffboardClient:
             for fr in split_frames(data):
                 if tlog is not None:
                     tlog.write(fr)
-                if len(fr) >= 12 and fr[0] == 0xFD and not fr[2] & 0x01 and len(fr) == 12 + fr[1]:
+                if not self.signed and len(fr) >= 12 and fr[0] == 0xFD and not fr[2] & 0x01 and len(fr) == 12 + fr[1]:
                     mid = v2_msgid(fr)
                     cls = M.mavlink_map.get(mid)
                     if cls is None:
@@ -147,12 +159,17 @@ class OffboardClient:
                     n += 1
                     self.frames_in += 1
                     if mid == _ODO.id and fr[5] == AUTOPILOT[0] and fr[6] == AUTOPILOT[1]:
-                        self.odometry = Odometry(_ODO.unpack(fr[10:-2]))
+                        self._set_odometry(Odometry(_ODO.unpack(fr[10:-2])))
                         continue
                     if mid not in wanted:
                         continue
                 n += self._parse_slow(fr)
         return n
+
+    def _set_odometry(self, odo) -> None:
+        if self.odometry is not None and odo.time_usec == self.odometry.time_usec:
+            self.odometry_repeats += 1
+        self.odometry = odo
 
     def _parse_slow(self, frame: bytes) -> int:
         e0 = self.parser.total_receive_errors
@@ -190,7 +207,7 @@ class OffboardClient:
         elif t == "COMMAND_ACK" and src == AUTOPILOT:
             self.acks[msg.command] = msg.result
         elif t == "ODOMETRY" and src == AUTOPILOT:
-            self.odometry = msg
+            self._set_odometry(msg)
         elif t == "PARAM_VALUE" and src == AUTOPILOT:
             self.params[msg.param_id] = msg.param_value
         elif t == "STATUSTEXT" and src == AUTOPILOT:
@@ -286,6 +303,7 @@ class FlyOptions:
     ack_timeout: float = 0.5  # s (sim time) before a command is retried
     retries: int = 5
     land_timeout: float = 30.0  # s sim time for landing and auto-disarm
+    spin: bool = False  # lockstep: busy-poll for the next state (when the autopilot is another process)
 
     def __post_init__(self) -> None:
         if self.output not in ("motors", "rates"):
@@ -324,6 +342,7 @@ class OffboardFlight:
         self._tries = 0
         self._t_land: float | None = None
         self.land_requested = False
+        self._last_setpoint: bytes | None = None
 
     # -------------------------------------------------------------- setup
     def connect(self) -> None:
@@ -360,14 +379,18 @@ class OffboardFlight:
             k = 1.0 / self.omega_max
             controls = [min(max(w * k, 0.0), 1.0) for w in cmd.rotor]
             # wire order: time_usec, controls[8], group_mlx, target_system, target_component
-            c.send_frame(frame_v2(c.enc, _ACT, _ACT.payload(t_us, *controls, 0.0, 0.0, 0.0, 0.0, 0,
-                                                           AUTOPILOT[0], AUTOPILOT[1])))
+            self._last_setpoint = frame_v2(c.enc, _ACT, _ACT.payload(t_us, *controls, 0.0, 0.0, 0.0, 0.0, 0,
+                                                                     AUTOPILOT[0], AUTOPILOT[1]))
+            c.send_frame(self._last_setpoint)
         else:
             rates = frames.frd_from_flu(cmd.rate_sp)
             thr = min(max(cmd.thrust_sp / self.thrust_max, 0.0), 1.0)
             mask = M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
-            c.send(c.enc.set_attitude_target_encode(t_us // 1000, AUTOPILOT[0], AUTOPILOT[1], mask,
-                                                    [1.0, 0.0, 0.0, 0.0], rates[0], rates[1], rates[2], thr))
+            msg = c.enc.set_attitude_target_encode(t_us // 1000, AUTOPILOT[0], AUTOPILOT[1], mask,
+                                                   [1.0, 0.0, 0.0, 0.0], rates[0], rates[1], rates[2], thr)
+            self._last_setpoint = msg.pack(c.enc)
+            c.enc.seq = (c.enc.seq + 1) & 0xFF
+            c.send_frame(self._last_setpoint)
 
     def _internals(self, t_us: int, ref: Reference, cmd) -> None:
         st = self.ctrl.status
@@ -475,9 +498,14 @@ class OffboardFlight:
                 self.tick(odo)
                 t_wait = c.wall()
                 continue
+            if odo is not None and c.odometry_repeats:
+                # the autopilot said this tick again: our answer was lost, send it again (no recompute)
+                c.odometry_repeats = 0
+                if self._last_setpoint is not None:
+                    c.send_frame(self._last_setpoint)
             if c.wall() - t_wait > self.opt.link_timeout:
                 raise FlightError(f"autopilot silent for {self.opt.link_timeout:g} s (no state, no heartbeat)")
-            if not spin_readable([c.ep], SPIN_S):
+            if not (self.opt.spin and spin_readable([c.ep], SPIN_S)):
                 c.wait(0.05)
 
     def _run_realtime(self) -> None:

@@ -30,14 +30,16 @@ log = logging.getLogger(__name__)
 
 def serve_sitl(mission: Mission, lockstep: bool, speed: float, bind: str, port: int, remote_port: int,
                gcs_port: int | None, gcs_remote_port: int | None, max_sim_time: float | None = None,
-               stop_flag: Callable[[], bool] | None = None, ready: Callable[[], None] | None = None):
+               stop_flag: Callable[[], bool] | None = None, ready: Callable[[], None] | None = None,
+               signing_key: bytes | None = None, allow_sysids: tuple[int, ...] = ()):
     """Run the SITL until interrupted; returns the server (for its counters)."""
     from sitl.server import SitlServer
 
     eps = [("offboard", UdpEndpoint((bind, port), (bind, remote_port)))]
     if gcs_port is not None and gcs_remote_port is not None:
         eps.append(("gcs", UdpEndpoint((bind, gcs_port), (bind, gcs_remote_port))))
-    srv = SitlServer(mission, eps, lockstep=lockstep, speed=speed)
+    srv = SitlServer(mission, eps, lockstep=lockstep, speed=speed, spin=True, signing_key=signing_key,
+                     allow_sysids=allow_sysids)
     if ready is not None:
         ready()
     try:
@@ -48,12 +50,13 @@ def serve_sitl(mission: Mission, lockstep: bool, speed: float, bind: str, port: 
 
 
 def fly(mission: Mission, controller: str, profile: Profile, options: FlyOptions, connect: str,
-        tlog_path: Path | None, progress=None, should_stop: Callable[[], bool] | None = None) -> FlightOutcome:
+        tlog_path: Path | None, progress=None, should_stop: Callable[[], bool] | None = None,
+        signing_key: bytes | None = None) -> FlightOutcome:
     """Fly ``mission`` through the autopilot at ``connect``; the tlog is closed (kept) whatever happens."""
     ep = endpoint_from_url(connect)
     tlog = TlogWriter(tlog_path) if tlog_path is not None else None
     try:
-        client = OffboardClient(ep, tlog=tlog)
+        client = OffboardClient(ep, tlog=tlog, signing_key=signing_key)
         ctrl = make_controller(controller, mission.airframe, profile)
         flight = OffboardFlight(mission, ctrl, client, options, progress=progress, should_stop=should_stop)
         return flight.run()
@@ -87,17 +90,19 @@ class RunResult:
 
 
 def run_both(mission_path: Path, controller: str, profile: str, output: str, tlog: Path, lockstep: bool = True,
-             speed: float = 1.0, quiet: bool = False, extra_fly_args: tuple[str, ...] = ()) -> RunResult:
+             speed: float = 1.0, quiet: bool = False, extra_fly_args: tuple[str, ...] = (),
+             signing_key_file: Path | None = None) -> RunResult:
     """Launch ``fxt sitl`` and ``fxt fly`` as two processes on free loopback ports, wait for the flight,
     stop the SITL cleanly. Ctrl-C reaches both (the offboard lands, the tlog is kept)."""
     p_sitl, p_off = free_udp_ports(2)
     py = [sys.executable, "-m", "fxt_offboard.cli"]
     clock = ["--lockstep"] if lockstep else ["--realtime", "--speed", str(speed)]
+    sign = ["--signing-key", str(signing_key_file)] if signing_key_file is not None else []
     sitl_cmd = [*py, "sitl", str(mission_path), *clock, "--port", str(p_sitl), "--remote-port", str(p_off),
-                "--no-gcs", "-q"]
+                "--no-gcs", "-q", *sign]
     fly_cmd = [*py, "fly", str(mission_path), "--controller", controller, "--profile", profile, "--output", output,
                "--connect", f"udpin:127.0.0.1:{p_off}", "--tlog", str(tlog),
-               *(["--realtime"] if not lockstep else []), *(["-q"] if quiet else []), *extra_fly_args]
+               *(["--realtime"] if not lockstep else []), *(["-q"] if quiet else []), *sign, *extra_fly_args]
     env = dict(os.environ)
     t0 = time.perf_counter()
     # the SITL gets its own session so a Ctrl-C at the terminal reaches only the offboard, which then

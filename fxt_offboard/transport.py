@@ -23,11 +23,14 @@ class UdpEndpoint:
     """A bound UDP socket that talks to one partner.
 
     Like PX4's MAVLink UDP link, it sends to ``remote`` until the first datagram arrives and then
-    adopts the sender's address as its partner (``adopt=True``). Loopback by default.
+    adopts the sender's address as its partner (``adopt=True``). Unlike a naive "answer the last
+    sender", another address is adopted only after the partner has been silent for ``readopt_s``
+    (wall clock): a stranger spraying datagrams at the port cannot steal the link from a live peer,
+    while a restarted peer on a new port takes over. Loopback by default.
     """
 
     def __init__(self, bind: tuple[str, int] = ("127.0.0.1", 14580), remote: tuple[str, int] | None = None,
-                 adopt: bool = True):
+                 adopt: bool = True, readopt_s: float = 2.0):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, RCVBUF_BYTES)
         self.sock.bind(bind)
@@ -35,6 +38,9 @@ class UdpEndpoint:
         self.remote = remote
         self.peer: tuple[str, int] | None = None
         self.adopt = adopt
+        self.readopt_s = readopt_s
+        self._peer_seen = 0.0
+        self.strangers = 0  # datagrams from addresses other than the partner
         self.sent = 0
         self.send_errors = 0
 
@@ -70,8 +76,15 @@ class UdpEndpoint:
                 if exc.errno == errno.ECONNREFUSED:
                     continue
                 raise
-            if self.adopt and addr != self.peer:
-                self.peer = addr
+            if addr != self.peer:
+                now = time.monotonic()
+                if self.adopt and (self.peer is None or now - self._peer_seen > self.readopt_s):
+                    self.peer = addr
+                    self._peer_seen = now
+                else:
+                    self.strangers += 1
+            else:
+                self._peer_seen = time.monotonic()
             out.append(data)
         return out
 

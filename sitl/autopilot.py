@@ -22,6 +22,7 @@ from fxt_offboard import frames
 from fxt_offboard.fastlink import FastMessage, check_v2, frame_v2, v2_msgid
 from fxt_offboard.telemetry import GT_ARRAY_ID, GT_ARRAY_NAME
 from fxt_offboard.px4 import AutoSub, Main, custom_mode, mode_name
+from fxt_offboard.signing import enable_signing
 from sitl.params import OBL_ACT_LAND, ParamError, ParamStore, rate_gains_from
 from sitl.rate_control import RateController
 from sitl.vehicle import (
@@ -189,7 +190,8 @@ class Counters:
     setpoints: int = 0
     setpoints_rejected: int = 0
     commands: int = 0
-    foreign_ignored: int = 0
+    foreign_ignored: int = 0  # addressed to another system or component
+    stranger_ignored: int = 0  # from a system id that is not allowed
 
 
 @dataclass
@@ -221,6 +223,10 @@ class Autopilot:
         self.enc = mavlink.MAVLink(self.sink, srcSystem=sysid, srcComponent=compid)
         self.counters = Counters()
         self.fast_input = True  # off when incoming frames must be signed
+        self.signing_key: bytes | None = None
+        # system ids whose commands, setpoints and parameter writes are obeyed: ours (companion on the
+        # vehicle), MAVSDK's default 245, QGroundControl/MAVProxy's 255; others are ignored and counted
+        self.allowed_sysids: set[int] = {sysid, 245, 255}
         self._handler_map = self._handlers()
         self._builder_map = self._builders()
         af = vehicle.plant.airframe
@@ -252,8 +258,23 @@ class Autopilot:
     # ------------------------------------------------------------------ links and input
     def add_link(self, name: str, send: Callable[[bytes], None]) -> Link:
         link = Link(name, send)
+        if self.signing_key is not None:
+            enable_signing(link.parser, self.signing_key, sign_outgoing=False)
         self.links.append(link)
         return link
+
+    def enable_signing(self, key: bytes) -> None:
+        """MAVLink 2 signing: sign everything sent, act only on frames signed with ``key``."""
+        self.signing_key = key
+        self.fast_input = False  # every frame through pymavlink's signature check
+        enable_signing(self.enc, key, sign_outgoing=True)
+        for link in self.links:
+            enable_signing(link.parser, key, sign_outgoing=False)
+
+    @property
+    def unsigned_rejected(self) -> int:
+        """Frames refused for a missing or wrong signature (signing on)."""
+        return sum(lk.parser.signing.reject_count + lk.parser.signing.badsig_count for lk in self.links)
 
     def receive(self, link: Link, data: bytes, now: float) -> None:
         """Parse a datagram from ``link`` and act on every valid message in it.
@@ -305,10 +326,14 @@ class Autopilot:
                 log.debug("rejected %s from %s: %s", msg.get_type(), link.name, exc)
 
     def _for_us(self, msg) -> bool:
+        """Addressed to us (or broadcast) and from a system we take orders from."""
         ts = getattr(msg, "target_system", 0)
         tc = getattr(msg, "target_component", 0)
         if ts not in (0, self.sysid) or tc not in (0, self.compid):
             self.counters.foreign_ignored += 1
+            return False
+        if msg.get_srcSystem() not in self.allowed_sysids:
+            self.counters.stranger_ignored += 1
             return False
         return True
 
@@ -409,8 +434,7 @@ class Autopilot:
         self._heartbeat(now)
 
     def _on_set_mode_msg(self, link: Link, msg, now: float) -> None:
-        if msg.target_system not in (0, self.sysid):
-            self.counters.foreign_ignored += 1
+        if not self._for_us(msg):
             return
         main = (msg.custom_mode >> 16) & 0xFF
         sub = (msg.custom_mode >> 24) & 0xFF

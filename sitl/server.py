@@ -34,6 +34,7 @@ __all__ = ["SitlServer", "WallClock", "FakeClock", "build_vehicle"]
 log = logging.getLogger(__name__)
 
 SPIN_S = 0.002  # lockstep: poll this long for the peer's answer before blocking (wake-up latency)
+RESEND_S = 0.05  # lockstep: resend the tick's state after this long without an answer (lossy links)
 
 
 class WallClock:
@@ -81,13 +82,15 @@ class TickStats:
     ticks: int = 0
     lockstep_waits: int = 0
     peer_timeouts: int = 0
+    resends: int = 0
 
 
 class SitlServer:
     """Runs the autopilot on its links. ``endpoints``: (name, transport) pairs (UdpEndpoint/MemoryPipe)."""
 
     def __init__(self, mission: Mission, endpoints: Sequence[tuple[str, object]], lockstep: bool = True,
-                 speed: float = 1.0, clock=None, params: ParamStore | None = None):
+                 speed: float = 1.0, clock=None, params: ParamStore | None = None,
+                 signing_key: bytes | None = None, allow_sysids: Sequence[int] = (), spin: bool = False):
         if not (speed > 0 and math.isfinite(speed)):
             raise ValueError("speed must be > 0")
         self.mission = mission
@@ -97,9 +100,15 @@ class SitlServer:
         self.clock = clock or WallClock()
         self.ap = Autopilot(self.vehicle, mission.control_dt, params, lockstep=lockstep)
         self.ap.params.set_internal("SIM_SPEED", self.speed)
+        if signing_key is not None:
+            self.ap.enable_signing(signing_key)
+        self.ap.allowed_sysids.update(int(s) for s in allow_sysids)
         self.endpoints = [e for _, e in endpoints]
         self.links: list[tuple[Link, object]] = [(self.ap.add_link(n, e.send), e) for n, e in endpoints]
         self.stats = TickStats()
+        # busy-poll for the lockstep answer (worth it only when the peer is another process: in one
+        # process the spinning thread would hold the interpreter lock the peer needs)
+        self.spin = spin
         self.sim_time = 0.0
         self.peer_seen = False
         self.free_running = not lockstep
@@ -154,7 +163,7 @@ class SitlServer:
         dt = self.mission.control_dt
         clock = self.clock
         wall0, sim0 = clock.now(), 0.0
-        last_hb_wall = wall0
+        last_hb_wall = last_resend = wall0
         while not self._stop and not (until is not None and until()):
             if max_sim_time is not None and self.sim_time >= max_sim_time - 1e-9:
                 break
@@ -179,8 +188,13 @@ class SitlServer:
                         last_hb_wall = w
                         ap.heartbeat(self.sim_time)
                         ap.publish_tick_state(self.sim_time)
+                    elif self.peer_seen and w - last_resend >= RESEND_S and w - t_wait >= RESEND_S:
+                        # the state or its answer may have been lost on the link: say it again
+                        last_resend = w
+                        self.stats.resends += 1
+                        ap.publish_tick_state(self.sim_time)
                     self.stats.lockstep_waits += 1
-                    if self.peer_seen and spin_readable(self.endpoints, SPIN_S):
+                    if self.spin and self.peer_seen and spin_readable(self.endpoints, SPIN_S):
                         continue
                     self._wait(0.02 if not self.peer_seen else 0.002)
                     if until is not None and until():
