@@ -134,6 +134,15 @@ def _fly_options(args: argparse.Namespace):
     return FlyOptions(output=args.output, lockstep=not args.realtime, spin=True)
 
 
+def _faults(args: argparse.Namespace):
+    from fxt_offboard.linkfault import LinkFaults
+
+    try:
+        return LinkFaults(args.link_loss, args.link_delay_ms, args.link_jitter_ms, args.link_duplicate, args.link_seed)
+    except ValueError as exc:
+        raise ConfigError("", "--link-*", "loss/duplicate in [0, 1], delays in [0, 10000] ms", str(exc)) from None
+
+
 def _key(args: argparse.Namespace) -> bytes | None:
     from fxt_offboard.signing import SigningError, load_key
 
@@ -198,7 +207,13 @@ def cmd_run(args: argparse.Namespace) -> int:
                 tlog = Path(tmp.name) / f"{name}.tlog"
             _key(args)  # a bad key file fails here, before two processes start
             r = run_both(Path(args.mission), name, args.profile, args.output, tlog, lockstep=not args.realtime,
-                         speed=args.speed, quiet=args.quiet, signing_key_file=args.signing_key)
+                         speed=args.speed, quiet=args.quiet, signing_key_file=args.signing_key,
+                         faults=_faults(args))
+            if r.relay is not None:
+                st = r.relay
+                print(f"link faults: dropped {st.dropped['down']}/{st.forwarded['down']} down, "
+                      f"{st.dropped['up']}/{st.forwarded['up']} up; duplicated {st.duplicated['down']} down, "
+                      f"{st.duplicated['up']} up")
             if r.returncode == 130:
                 print(f"fxt run: interrupted; tlog kept: {tlog}" if args.tlog else "fxt run: interrupted",
                       file=sys.stderr)
@@ -397,6 +412,11 @@ def build_parser() -> argparse.ArgumentParser:
         else:
             s.add_argument("--speed", type=float, default=1.0, help="real-time speed factor (with --realtime)")
             s.add_argument("--json", type=Path, help="write the metrics as JSON (same schema as simulate)")
+            s.add_argument("--link-loss", type=float, default=0.0, help="fault injection: datagram loss probability")
+            s.add_argument("--link-delay-ms", type=float, default=0.0, help="fault injection: one-way delay [ms]")
+            s.add_argument("--link-jitter-ms", type=float, default=0.0, help="fault injection: delay jitter [ms]")
+            s.add_argument("--link-duplicate", type=float, default=0.0, help="fault injection: duplicate probability")
+            s.add_argument("--link-seed", type=int, default=1, help="fault injection: random seed")
             s.set_defaults(func=cmd_run)
 
     s = sub.add_parser("compare", help="every controller on a mission: report folder (Markdown, JSON, PNGs)")

@@ -91,6 +91,7 @@ class OffboardClient:
         self.parser.robust_parsing = True
         self.heartbeat = None
         self.heartbeat_wall: float | None = None
+        self.autopilot_wall: float | None = None  # wall time of the last valid frame from the autopilot
         self.acks: dict[int, int] = {}
         self.params: dict[str, float] = {}
         self.odometry = None
@@ -158,9 +159,11 @@ class OffboardClient:
                         continue
                     n += 1
                     self.frames_in += 1
-                    if mid == _ODO.id and fr[5] == AUTOPILOT[0] and fr[6] == AUTOPILOT[1]:
-                        self._set_odometry(Odometry(_ODO.unpack(fr[10:-2])))
-                        continue
+                    if fr[5] == AUTOPILOT[0] and fr[6] == AUTOPILOT[1]:
+                        self.autopilot_wall = self.wall()
+                        if mid == _ODO.id:
+                            self._set_odometry(Odometry(_ODO.unpack(fr[10:-2])))
+                            continue
                     if mid not in wanted:
                         continue
                 n += self._parse_slow(fr)
@@ -201,6 +204,8 @@ class OffboardClient:
     def _dispatch(self, msg) -> None:
         t = msg.get_type()
         src = (msg.get_srcSystem(), msg.get_srcComponent())
+        if src == AUTOPILOT:
+            self.autopilot_wall = self.wall()
         if t == "HEARTBEAT" and src == AUTOPILOT:
             self.heartbeat = msg
             self.heartbeat_wall = self.wall()
@@ -532,8 +537,9 @@ class OffboardFlight:
             last = now
             c.poll()
             k += 1
-            if c.heartbeat_wall is not None and now - c.heartbeat_wall > self.opt.link_timeout:
-                raise FlightError(f"autopilot heartbeat lost for {self.opt.link_timeout:g} s")
+            if c.autopilot_wall is not None and now - c.autopilot_wall > self.opt.link_timeout:
+                # like MAVSDK's 3 s heartbeat timeout, but any frame from the autopilot proves it alive
+                raise FlightError(f"autopilot lost: nothing received for {self.opt.link_timeout:g} s")
             odo = c.odometry
             if odo is None:
                 continue

@@ -20,6 +20,7 @@ from fxt_offboard.control.controllers import make_controller
 from fxt_offboard.control.gains import Profile
 from fxt_offboard.mission import Mission
 from fxt_offboard.offboard import FlightOutcome, FlyOptions, OffboardClient, OffboardFlight
+from fxt_offboard.linkfault import FaultRelay, LinkFaults
 from fxt_offboard.tlog import TlogWriter
 from fxt_offboard.transport import UdpEndpoint, endpoint_from_url
 
@@ -87,18 +88,24 @@ class RunResult:
     tlog: Path
     wall_time: float
     sitl_returncode: int | None
+    relay: object | None = None  # RelayStats when a fault injector sat between the two
 
 
 def run_both(mission_path: Path, controller: str, profile: str, output: str, tlog: Path, lockstep: bool = True,
              speed: float = 1.0, quiet: bool = False, extra_fly_args: tuple[str, ...] = (),
-             signing_key_file: Path | None = None) -> RunResult:
+             signing_key_file: Path | None = None, faults: LinkFaults | None = None) -> RunResult:
     """Launch ``fxt sitl`` and ``fxt fly`` as two processes on free loopback ports, wait for the flight,
     stop the SITL cleanly. Ctrl-C reaches both (the offboard lands, the tlog is kept)."""
     p_sitl, p_off = free_udp_ports(2)
+    relay = None
+    sitl_sends_to = p_off
+    if faults is not None and faults.active:
+        relay = FaultRelay(faults, ("127.0.0.1", p_sitl), ("127.0.0.1", p_off)).start()
+        sitl_sends_to = relay.autopilot_facing_port
     py = [sys.executable, "-m", "fxt_offboard.cli"]
     clock = ["--lockstep"] if lockstep else ["--realtime", "--speed", str(speed)]
     sign = ["--signing-key", str(signing_key_file)] if signing_key_file is not None else []
-    sitl_cmd = [*py, "sitl", str(mission_path), *clock, "--port", str(p_sitl), "--remote-port", str(p_off),
+    sitl_cmd = [*py, "sitl", str(mission_path), *clock, "--port", str(p_sitl), "--remote-port", str(sitl_sends_to),
                 "--no-gcs", "-q", *sign]
     fly_cmd = [*py, "fly", str(mission_path), "--controller", controller, "--profile", profile, "--output", output,
                "--connect", f"udpin:127.0.0.1:{p_off}", "--tlog", str(tlog),
@@ -123,5 +130,7 @@ def run_both(mission_path: Path, controller: str, profile: str, output: str, tlo
             except subprocess.TimeoutExpired:
                 sitl.kill()
                 sitl.wait()
-    return RunResult(rc, tlog, time.perf_counter() - t0, sitl.returncode)
+        if relay is not None:
+            relay.stop()
+    return RunResult(rc, tlog, time.perf_counter() - t0, sitl.returncode, relay.stats if relay else None)
 
