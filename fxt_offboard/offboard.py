@@ -96,6 +96,7 @@ class OffboardClient:
         self.params: dict[str, float] = {}
         self.odometry = None
         self.odometry_repeats = 0  # the same tick's state received again (lockstep resend)
+        self.stale_states = 0  # states older than the newest one, dropped
         self.texts: list[str] = []
         self.bad_frames = 0
         self.frames_in = 0
@@ -170,8 +171,13 @@ class OffboardClient:
         return n
 
     def _set_odometry(self, odo) -> None:
-        if self.odometry is not None and odo.time_usec == self.odometry.time_usec:
-            self.odometry_repeats += 1
+        cur = self.odometry
+        if cur is not None:
+            if odo.time_usec == cur.time_usec:
+                self.odometry_repeats += 1
+            elif odo.time_usec < cur.time_usec:
+                self.stale_states += 1  # overtaken on the link: never step back to an older state
+                return
         self.odometry = odo
 
     def _parse_slow(self, frame: bytes) -> int:

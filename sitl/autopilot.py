@@ -189,6 +189,7 @@ class Counters:
     bad_frames: int = 0
     setpoints: int = 0
     setpoints_rejected: int = 0
+    setpoints_stale: int = 0
     commands: int = 0
     foreign_ignored: int = 0  # addressed to another system or component
     stranger_ignored: int = 0  # from a system id that is not allowed
@@ -492,6 +493,12 @@ class Autopilot:
             self._text(M.MAV_SEVERITY_WARNING, f"Setpoint rejected: {why}")
 
     def _accept(self, sp: OffboardSetpoint) -> None:
+        old = self.sp
+        if (old is not None and sp.tick_echo_us is not None and old.tick_echo_us is not None
+                and sp.tick_echo_us < old.tick_echo_us and sp.kind == old.kind):
+            # an answer to an older state that was overtaken on the link: keep the newer one
+            self.counters.setpoints_stale += 1
+            return
         self.counters.setpoints += 1
         self.sp = sp
         if sp.tick_echo_us is not None:
