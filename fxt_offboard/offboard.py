@@ -27,7 +27,7 @@ from fxt_offboard import frames
 from fxt_offboard.control.controllers import CascadeController, Reference, VehicleState
 from fxt_offboard.fastlink import FastMessage, check_v2, frame_v2, v2_msgid
 from fxt_offboard.mission import Mission
-from fxt_offboard.px4 import AutoSub, Main, decode_custom_mode
+from fxt_offboard.px4 import SIM_EPOCH_US, AutoSub, Main, decode_custom_mode
 from fxt_offboard.flight_from_tlog import meta_texts
 from fxt_offboard.signing import enable_signing
 from fxt_offboard.simlog import FlightMeta
@@ -97,6 +97,7 @@ class OffboardClient:
         self.odometry = None
         self.odometry_repeats = 0  # the same tick's state received again (lockstep resend)
         self.stale_states = 0  # states older than the newest one, dropped
+        self.sim_stamps = False  # stamp tlog entries with simulated time (lockstep)
         self.texts: list[str] = []
         self.bad_frames = 0
         self.frames_in = 0
@@ -113,17 +114,24 @@ class OffboardClient:
         return sg.reject_count + sg.badsig_count if self.signed else 0
 
     # -------------------------------------------------------------- io
+    def _stamp(self) -> int | None:
+        """tlog timestamp [us since the epoch]: wall clock, or in lockstep the autopilot's simulated
+        clock on its fixed boot epoch (SYSTEM_TIME's), so the log replays at flight speed."""
+        if self.sim_stamps:
+            return SIM_EPOCH_US + (int(self.odometry.time_usec) if self.odometry is not None else 0)
+        return None
+
     def _emit(self, buf: bytes) -> None:
         self.ep.send(buf)
         if self.tlog is not None:
-            self.tlog.write(bytes(buf))
+            self.tlog.write(bytes(buf), self._stamp())
 
     def log_only(self, msg) -> None:
         """Pack a message into the tlog without sending it (internal signals, metadata)."""
         buf = msg.pack(self.enc)
         self.enc.seq = (self.enc.seq + 1) % 256
         if self.tlog is not None:
-            self.tlog.write(bytes(buf))
+            self.tlog.write(bytes(buf), self._stamp())
 
     def send(self, msg) -> None:
         self.enc.send(msg)
@@ -134,7 +142,7 @@ class OffboardClient:
 
     def log_frame(self, frame: bytes) -> None:
         if self.tlog is not None:
-            self.tlog.write(frame)
+            self.tlog.write(frame, self._stamp())
 
     def poll(self) -> int:
         """Read and dispatch every waiting datagram; returns the number of messages.
@@ -149,7 +157,7 @@ class OffboardClient:
         for data in self.ep.recv_all():
             for fr in split_frames(data):
                 if tlog is not None:
-                    tlog.write(fr)
+                    tlog.write(fr, self._stamp())
                 if not self.signed and len(fr) >= 12 and fr[0] == 0xFD and not fr[2] & 0x01 and len(fr) == 12 + fr[1]:
                     mid = v2_msgid(fr)
                     cls = M.mavlink_map.get(mid)
@@ -358,6 +366,7 @@ class OffboardFlight:
     # -------------------------------------------------------------- setup
     def connect(self) -> None:
         c = self.client
+        c.sim_stamps = self.opt.lockstep
         t0 = c.wall()
         while c.heartbeat is None:
             if c.wall() - t0 > self.opt.connect_timeout:

@@ -5,7 +5,11 @@ from __future__ import annotations
 
 from enum import IntEnum
 
-__all__ = ["Main", "AutoSub", "custom_mode", "decode_custom_mode", "mode_name", "MODE_BY_NAME"]
+__all__ = ["Main", "AutoSub", "custom_mode", "decode_custom_mode", "mode_name", "MODE_BY_NAME", "SIM_EPOCH_US"]
+
+# the SITL's boot time on the UNIX epoch (2025-12-13 00:00 UTC), fixed so that SYSTEM_TIME and
+# lockstep tlogs are deterministic
+SIM_EPOCH_US = 1_765_584_000_000_000
 
 
 class Main(IntEnum):

@@ -21,7 +21,7 @@ from pymavlink.generator.mavcrc import x25crc
 from fxt_offboard import frames
 from fxt_offboard.fastlink import FastMessage, check_v2, frame_v2, v2_msgid
 from fxt_offboard.telemetry import GT_ARRAY_ID, GT_ARRAY_NAME
-from fxt_offboard.px4 import AutoSub, Main, custom_mode, mode_name
+from fxt_offboard.px4 import SIM_EPOCH_US, AutoSub, Main, custom_mode, mode_name
 from fxt_offboard.signing import enable_signing
 from sitl.params import OBL_ACT_LAND, ParamError, ParamStore, rate_gains_from
 from sitl.rate_control import RateController
@@ -888,9 +888,7 @@ class Autopilot:
         return self.enc.timesync_encode(0, int(now * 1e9))
 
     def _build_system_time(self, now: float):
-        return self.enc.system_time_encode(int(self.unix_epoch_us + now * 1e6), int(now * 1e3))
-
-    unix_epoch_us = 1_765_584_000_000_000  # fixed boot epoch (2025-12-13) so lockstep logs are deterministic
+        return self.enc.system_time_encode(int(SIM_EPOCH_US + now * 1e6), int(now * 1e3))
 
     def _build_attitude_target(self, now: float):
         sp = self.sp
