@@ -131,7 +131,8 @@ def _fly_options(args: argparse.Namespace):
     from fxt_offboard.offboard import FlyOptions
 
     # a separate process flies against a separate SITL process: busy-poll in lockstep
-    return FlyOptions(output=args.output, lockstep=not args.realtime, spin=True)
+    return FlyOptions(output=args.output, lockstep=not args.realtime, spin=True,
+                      rt_priority=10 if args.realtime else 0)
 
 
 def _faults(args: argparse.Namespace):

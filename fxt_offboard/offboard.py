@@ -14,8 +14,10 @@ flight's metadata (STATUSTEXT "fxt meta ..."), goes to the tlog.
 
 from __future__ import annotations
 
+import contextlib
 import enum
 import logging
+import os
 import struct
 import time
 from collections.abc import Callable
@@ -323,6 +325,7 @@ class FlyOptions:
     retries: int = 5
     land_timeout: float = 30.0  # s sim time for landing and auto-disarm
     spin: bool = False  # lockstep: busy-poll for the next state (when the autopilot is another process)
+    rt_priority: int = 0  # real time: SCHED_FIFO priority for the control loop (0: leave the scheduler alone)
 
     def __post_init__(self) -> None:
         if self.output not in ("motors", "rates"):
@@ -529,6 +532,10 @@ class OffboardFlight:
                 c.wait(0.05)
 
     def _run_realtime(self) -> None:
+        with _realtime_priority(self.opt.rt_priority):
+            self._run_realtime_loop()
+
+    def _run_realtime_loop(self) -> None:
         c = self.client
         dt = self.mission.control_dt
         t0 = c.wall()
@@ -571,6 +578,28 @@ class OffboardFlight:
         except KeyboardInterrupt:
             pass
         return FlightOutcome(False, "interrupted", self.ticks, self._t_last, self.ctrl.invalid_ticks)
+
+
+@contextlib.contextmanager
+def _realtime_priority(priority: int):
+    """SCHED_FIFO for the real-time loop, as PX4 runs its control threads; quietly skipped where the
+    system refuses it (no privilege, no such policy)."""
+    old = None
+    if priority > 0 and hasattr(os, "sched_setscheduler"):
+        try:
+            old = (os.sched_getscheduler(0), os.sched_getparam(0))
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+        except (OSError, PermissionError) as exc:
+            log.info("real-time scheduling not available (%s); running with the default scheduler", exc)
+            old = None
+    try:
+        yield
+    finally:
+        if old is not None:
+            try:
+                os.sched_setscheduler(0, old[0], old[1])
+            except OSError:
+                pass
 
 
 def _onsets(mission: Mission) -> dict[str, float]:
