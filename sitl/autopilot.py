@@ -41,6 +41,7 @@ log = logging.getLogger(__name__)
 
 M = mavlink
 FORCE_DISARM_MAGIC = 21196
+STALE_WINDOW_US = 500_000  # setpoints echoing a state up to this much older than the last one are "overtaken"
 
 _AUTO_FLAGS = M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
 _POS_FLAGS = M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
@@ -495,8 +496,9 @@ class Autopilot:
     def _accept(self, sp: OffboardSetpoint) -> None:
         old = self.sp
         if (old is not None and sp.tick_echo_us is not None and old.tick_echo_us is not None
-                and sp.tick_echo_us < old.tick_echo_us and sp.kind == old.kind):
-            # an answer to an older state that was overtaken on the link: keep the newer one
+                and sp.kind == old.kind and 0 < old.tick_echo_us - sp.tick_echo_us <= STALE_WINDOW_US):
+            # an answer to a slightly older state, overtaken on the link: keep the newer one (a new
+            # client with its own time base differs by far more and is accepted)
             self.counters.setpoints_stale += 1
             return
         self.counters.setpoints += 1
@@ -669,8 +671,8 @@ class Autopilot:
             act = int(self.params["COM_OBL_RC_ACT"])
             sub = AutoSub.LAND if act == OBL_ACT_LAND else AutoSub.LOITER
             self._text(M.MAV_SEVERITY_CRITICAL, f"Failsafe: offboard lost, {'Land' if sub == AutoSub.LAND else 'Hold'}")
+            self.failsafe = True  # before the mode change, whose heartbeat must already say CRITICAL
             self._enter(Main.AUTO, sub, now)
-            self.failsafe = True
         if not self.armed:
             self._cmd = IdleCommand()
             return self._cmd
@@ -927,8 +929,7 @@ class Autopilot:
     def _build_version(self, now: float):
         caps = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT |
                 M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET |
-                M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED |
-                M.MAV_PROTOCOL_CAPABILITY_SET_ACTUATOR_TARGET | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
+                M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
         sw = (1 << 24) | (14 << 16) | (0 << 8) | 0xFF  # reports as PX4 v1.14.0 (official)
         return self.enc.autopilot_version_encode(caps, sw, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, 0x46585453,
                                                  [0] * 18)
