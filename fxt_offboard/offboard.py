@@ -481,11 +481,13 @@ class OffboardFlight:
         ref_pos, ref_vel, yaw, yaw_rate = self.mission.reference(t)
         ref = Reference(ref_pos, ref_vel, yaw, yaw_rate)
         cmd = self.ctrl.step(t, state, ref, self.mission.control_dt)
+        self.ticks += 1
+        # mode/arm commands go out before the setpoint that answers the tick, so a lockstep autopilot
+        # always handles them before it steps, however it happens to read its socket (determinism)
+        self._advance_phase(t)
         self._setpoint(t_us, cmd)
         if t < self.mission.duration - 1e-9:
             self._internals(t_us, ref, cmd)  # the mission's ticks only: the record ends with the mission
-        self.ticks += 1
-        self._advance_phase(t)
         if self.progress is not None and self.ticks % 25 == 0:
             self.progress(min(1.0, t / self.mission.duration))
 

@@ -41,6 +41,7 @@ log = logging.getLogger(__name__)
 
 M = mavlink
 FORCE_DISARM_MAGIC = 21196
+MAX_RATE_SP = 50.0  # rad/s: body-rate setpoints beyond this are rejected (docs/mavlink.md)
 STALE_WINDOW_US = 500_000  # setpoints echoing a state up to this much older than the last one are "overtaken"
 
 _AUTO_FLAGS = M.MAV_MODE_FLAG_AUTO_ENABLED | M.MAV_MODE_FLAG_GUIDED_ENABLED | M.MAV_MODE_FLAG_STABILIZE_ENABLED
@@ -522,15 +523,17 @@ class Autopilot:
         echo = int(msg.time_boot_ms) * 1000
         if rates_given:
             rates = (msg.body_roll_rate, msg.body_pitch_rate, yaw_rate)
-            if not (math.isfinite(sum(rates)) and all(abs(r) <= 50.0 for r in rates)):
-                return self._reject_setpoint(now, f"body rates {rates!r} non-finite or beyond 50 rad/s")
+            if not (math.isfinite(sum(rates)) and all(abs(r) <= MAX_RATE_SP for r in rates)):
+                return self._reject_setpoint(now, f"body rates {rates!r} non-finite or beyond {MAX_RATE_SP:g} rad/s")
             cmd = RatesCommand(frames.flu_from_frd(rates), thr * self.thrust_max)
             self._accept(OffboardSetpoint(cmd, now, echo, "rates", rates, thr))
         elif att_given:
             q = tuple(msg.q)
             n = math.sqrt(sum(c * c for c in q)) if math.isfinite(sum(q)) else math.nan
-            if not (math.isfinite(n) and abs(n - 1.0) < 1e-2) or not math.isfinite(yaw_rate):
+            if not (math.isfinite(n) and abs(n - 1.0) < 1e-2):
                 return self._reject_setpoint(now, f"attitude quaternion {q!r} not a unit quaternion")
+            if not (math.isfinite(yaw_rate) and abs(yaw_rate) <= MAX_RATE_SP):
+                return self._reject_setpoint(now, f"yaw rate {yaw_rate!r} non-finite or beyond {MAX_RATE_SP:g} rad/s")
             q_enu = frames.q_enu_flu_from_ned_frd(tuple(c / n for c in q))
             cmd = AttitudeCommand(q_enu, thr * self.thrust_max, -yaw_rate)
             self._accept(OffboardSetpoint(cmd, now, echo, "attitude", (0.0, 0.0, yaw_rate), thr))

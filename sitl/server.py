@@ -167,9 +167,6 @@ class SitlServer:
         while not self._stop and not (until is not None and until()):
             if max_sim_time is not None and self.sim_time >= max_sim_time - 1e-9:
                 break
-            if self.lockstep and self.free_running and self.tick_answered():
-                log.info("lockstep peer back: resuming lockstep")
-                self.free_running = False
             if self.lockstep and not self.free_running:
                 t_wait = clock.now()
                 while not self._stop:
@@ -202,13 +199,21 @@ class SitlServer:
                 continue
             # real time, or a lockstep server whose peer went silent
             deadline = wall0 + (self.sim_time + dt - sim0) / self.speed
+            resumed = False
             while not self._stop:
                 self.poll()
+                if self.lockstep and self.free_running and self.tick_answered():
+                    # the peer answered the current tick: back to lockstep (the loop top steps it)
+                    log.info("lockstep peer back: resuming lockstep")
+                    self.free_running = False
+                    resumed = True
+                    break
                 rem = deadline - clock.now()
                 if rem <= 0:
                     break
                 self._wait(min(rem, 0.01))
-            self._tick()
+            if not resumed:
+                self._tick()
 
     def _wait(self, timeout: float) -> None:
         if any(hasattr(e, "sock") for e in self.endpoints) and isinstance(self.clock, WallClock):
