@@ -32,6 +32,7 @@ from fxt_offboard.mission import Mission
 from fxt_offboard.px4 import SIM_EPOCH_US, AutoSub, Main, decode_custom_mode
 from fxt_offboard.flight_from_tlog import meta_texts
 from fxt_offboard.signing import enable_signing
+from sitl.params import decode_value, encode_value
 from fxt_offboard.simlog import FlightMeta
 from fxt_offboard.telemetry import FXT_ARRAY_ID, FXT_ARRAY_NAME, pack_internals
 from fxt_offboard.transport import spin_readable, wait_readable
@@ -230,7 +231,7 @@ class OffboardClient:
         elif t == "ODOMETRY" and src == AUTOPILOT:
             self._set_odometry(msg)
         elif t == "PARAM_VALUE" and src == AUTOPILOT:
-            self.params[msg.param_id] = msg.param_value
+            self.params[msg.param_id] = decode_value(msg.param_value, msg.param_type)
         elif t == "STATUSTEXT" and src == AUTOPILOT:
             txt = msg.text
             self.texts.append(txt)
@@ -261,7 +262,8 @@ class OffboardClient:
 
     def set_param(self, name: str, value: float, param_type: int = M.MAV_PARAM_TYPE_REAL32) -> None:
         self.params.pop(name, None)
-        self.send(self.enc.param_set_encode(AUTOPILOT[0], AUTOPILOT[1], name.encode(), value, param_type))
+        self.send(self.enc.param_set_encode(AUTOPILOT[0], AUTOPILOT[1], name.encode(),
+                                            encode_value(value, param_type), param_type))
 
 
 _ODO = FastMessage(M.MAVLink_odometry_message)

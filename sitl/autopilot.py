@@ -23,7 +23,7 @@ from fxt_offboard.fastlink import FastMessage, check_v2, frame_v2, v2_msgid
 from fxt_offboard.telemetry import GT_ARRAY_ID, GT_ARRAY_NAME
 from fxt_offboard.px4 import SIM_EPOCH_US, AutoSub, Main, custom_mode, mode_name
 from fxt_offboard.signing import enable_signing
-from sitl.params import OBL_ACT_LAND, ParamError, ParamStore, rate_gains_from
+from sitl.params import OBL_ACT_LAND, ParamError, ParamStore, decode_value, encode_value, rate_gains_from
 from sitl.rate_control import RateController
 from sitl.vehicle import (
     AttitudeCommand,
@@ -195,6 +195,7 @@ class Counters:
     commands: int = 0
     foreign_ignored: int = 0  # addressed to another system or component
     stranger_ignored: int = 0  # from a system id that is not allowed
+    handler_errors: int = 0  # messages whose handling raised (counted in bad_frames too)
 
 
 @dataclass
@@ -298,11 +299,7 @@ class Autopilot:
                     continue
                 self.counters.frames_in += 1
                 msg = build(fm.unpack(fr[10:-2]), fr[5], fr[6])
-                try:
-                    self.handle(link, msg, now)
-                except (ValueError, TypeError, OverflowError, struct.error) as exc:
-                    self.counters.bad_frames += 1
-                    log.debug("rejected %s from %s: %s", msg.get_type(), link.name, exc)
+                self._handle_guarded(link, msg, now)
             return
         self._receive_slow(link, data, now)
 
@@ -321,12 +318,16 @@ class Autopilot:
                 self.counters.bad_frames += 1
                 continue
             self.counters.frames_in += 1
-            try:
-                self.handle(link, msg, now)
-            except (ValueError, TypeError, OverflowError, struct.error) as exc:
-                # an absurd field must never stop the autopilot
-                self.counters.bad_frames += 1
-                log.debug("rejected %s from %s: %s", msg.get_type(), link.name, exc)
+            self._handle_guarded(link, msg, now)
+
+    def _handle_guarded(self, link: Link, msg, now: float) -> None:
+        """A message that makes a handler fail is counted and logged; it never stops the autopilot."""
+        try:
+            self.handle(link, msg, now)
+        except Exception as exc:  # noqa: BLE001 - any input-triggered failure must stay contained
+            self.counters.bad_frames += 1
+            self.counters.handler_errors += 1
+            log.warning("message %s from %s rejected: %s: %s", msg.get_type(), link.name, type(exc).__name__, exc)
 
     def _for_us(self, msg) -> bool:
         """Addressed to us (or broadcast) and from a system we take orders from."""
@@ -574,7 +575,8 @@ class Autopilot:
     # ------------------------------------------------------------------ parameters and missions
     def _param_value(self, name: str):
         s = self.params.spec(name)
-        return self.enc.param_value_encode(name.encode(), self.params[name], s.mav_type, len(self.params),
+        return self.enc.param_value_encode(name.encode(), encode_value(self.params[name], s.mav_type), s.mav_type,
+                                           len(self.params),
                                            self.params.index(name))
 
     def _on_param_list(self, link: Link, msg, now: float) -> None:
@@ -601,7 +603,7 @@ class Autopilot:
         name = msg.param_id if isinstance(msg.param_id, str) else msg.param_id.decode(errors="replace")
         name = name.rstrip("\x00")
         try:
-            self.params.set(name, msg.param_value, msg.param_type)
+            self.params.set(name, decode_value(msg.param_value, msg.param_type), msg.param_type)
             self._apply_params()
         except ParamError as exc:
             self._text(M.MAV_SEVERITY_WARNING, f"Param set rejected: {exc}"[:50])
@@ -867,7 +869,8 @@ class Autopilot:
         return (M.MAV_SYS_STATUS_SENSOR_3D_GYRO | M.MAV_SYS_STATUS_SENSOR_3D_ACCEL | M.MAV_SYS_STATUS_SENSOR_3D_MAG |
                 M.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE | M.MAV_SYS_STATUS_SENSOR_GPS |
                 M.MAV_SYS_STATUS_SENSOR_VISION_POSITION | M.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS |
-                M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_SENSOR_BATTERY)
+                M.MAV_SYS_STATUS_AHRS | M.MAV_SYS_STATUS_SENSOR_BATTERY |
+                M.MAV_SYS_STATUS_GEOFENCE)  # no fence, hence never breached: MAVProxy reads a clear bit as a breach
 
     def _build_sys_status(self, now: float):
         bits = self._sensor_bits()
@@ -931,6 +934,7 @@ class Autopilot:
 
     def _build_version(self, now: float):
         caps = (M.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | M.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT |
+                M.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE |
                 M.MAV_PROTOCOL_CAPABILITY_COMMAND_INT | M.MAV_PROTOCOL_CAPABILITY_SET_ATTITUDE_TARGET |
                 M.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED | M.MAV_PROTOCOL_CAPABILITY_MISSION_INT)
         sw = (1 << 24) | (14 << 16) | (0 << 8) | 0xFF  # reports as PX4 v1.14.0 (official)

@@ -1,11 +1,13 @@
 """The autopilot's parameters (MAVLink parameter protocol): typed, range-checked, PX4 names where
-PX4 has the parameter. Values travel as float32 (PARAM_VALUE's ``param_value``); integer
-parameters use MAV_PARAM_TYPE_INT32 and are sent with PX4's convention of the float field holding
-the value (QGroundControl and MAVSDK both read it back as a number)."""
+PX4 has the parameter. Values travel in PARAM_VALUE's float32 ``param_value``; integer parameters
+(MAV_PARAM_TYPE_INT32) use PX4's byte-wise encoding, the int32's four bytes in the float field
+(MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE), which is how MAVSDK, MAVProxy and QGroundControl
+decode a PX4's integers (:func:`encode_value`, :func:`decode_value`)."""
 
 from __future__ import annotations
 
 import math
+import struct
 from collections.abc import Iterator
 from dataclasses import dataclass, replace
 
@@ -13,11 +15,26 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from sitl.rate_control import RateGains, default_rate_gains
 
-__all__ = ["ParamSpec", "ParamError", "ParamStore", "PARAM_SPECS", "OBL_ACT_LAND", "OBL_ACT_HOLD", "rate_gains_from"]
+__all__ = ["ParamSpec", "ParamError", "ParamStore", "PARAM_SPECS", "OBL_ACT_LAND", "OBL_ACT_HOLD", "rate_gains_from",
+           "encode_value", "decode_value"]
 
 # COM_OBL_RC_ACT values (PX4): what to do when offboard setpoints stop
 OBL_ACT_LAND = 4
 OBL_ACT_HOLD = 5
+
+
+def encode_value(value: float, param_type: int) -> float:
+    """The float32 that carries ``value`` on the wire (byte-wise for INT32)."""
+    if param_type == mavlink.MAV_PARAM_TYPE_INT32:
+        return struct.unpack("<f", struct.pack("<i", int(value)))[0]
+    return float(value)
+
+
+def decode_value(wire: float, param_type: int) -> float:
+    """Inverse of :func:`encode_value`."""
+    if param_type == mavlink.MAV_PARAM_TYPE_INT32:
+        return float(struct.unpack("<i", struct.pack("<f", wire))[0])
+    return float(wire)
 
 
 class ParamError(ValueError):

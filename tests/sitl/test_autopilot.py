@@ -20,7 +20,7 @@ from fxt_offboard.mission import load_mission
 from fxt_offboard.px4 import AutoSub, Main, custom_mode, decode_custom_mode
 from fxt_offboard.transport import MemoryPipe
 from sitl.autopilot import FORCE_DISARM_MAGIC, Autopilot
-from sitl.params import PARAM_SPECS, ParamStore
+from sitl.params import PARAM_SPECS, ParamStore, decode_value, encode_value
 from sitl.server import build_vehicle
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
@@ -504,7 +504,8 @@ def test_param_request_list_returns_every_parameter_with_index_and_count(bench):
         assert v.param_index == i
         assert v.param_type == s.mav_type
         if s.name != "SIM_SPEED" and s.name != "SIM_LOCKSTEP":
-            assert v.param_value == pytest.approx(s.default, rel=1e-6)
+            # (integers travel byte-wise, as PX4 sends them)
+            assert decode_value(v.param_value, v.param_type) == pytest.approx(s.default, rel=1e-6)
 
 
 def test_param_request_read_by_name_and_by_index(bench):
@@ -519,7 +520,9 @@ def test_param_request_read_by_name_and_by_index(bench):
 
 
 def _param_set(bench, name: str, value: float, ptype=M.MAV_PARAM_TYPE_REAL32):
-    bench.send(bench.gcs.enc.param_set_encode(1, 1, name.encode(), value, ptype))
+    # a client encodes integers byte-wise, as for PX4 (a non-integer float has no such encoding: sent as is)
+    wire = encode_value(value, ptype) if ptype == M.MAV_PARAM_TYPE_INT32 and float(value).is_integer() else value
+    bench.send(bench.gcs.enc.param_set_encode(1, 1, name.encode(), wire, ptype))
     msgs = bench.gcs.recv()
     return of_type(msgs, "PARAM_VALUE"), of_type(msgs, "STATUSTEXT")
 
@@ -531,7 +534,7 @@ def test_param_set_in_range_is_stored_and_echoed(bench):
     (pv2,), _ = _param_set(bench, "COM_OBL_RC_ACT", 4, M.MAV_PARAM_TYPE_INT32)
     # Then both are stored and echoed in PARAM_VALUE, without a warning
     assert pv.param_value == 0.5 and bench.ap.params["COM_OF_LOSS_T"] == 0.5
-    assert pv2.param_value == 4.0 and pv2.param_type == M.MAV_PARAM_TYPE_INT32
+    assert decode_value(pv2.param_value, pv2.param_type) == 4.0 and pv2.param_type == M.MAV_PARAM_TYPE_INT32
     assert bench.ap.params["COM_OBL_RC_ACT"] == 4
     assert texts == []
 
@@ -554,7 +557,7 @@ def test_refused_param_set_keeps_and_echoes_the_old_value(bench, name, value, pt
     values, texts = _param_set(bench, name, value, ptype)
     # Then the value is unchanged, the unchanged value is echoed, and a STATUSTEXT says why
     assert bench.ap.params[name] == old, why
-    assert len(values) == 1 and values[0].param_value == pytest.approx(old)
+    assert len(values) == 1 and decode_value(values[0].param_value, values[0].param_type) == pytest.approx(old)
     assert len(texts) == 1 and "rejected" in texts[0].text.lower()
 
 

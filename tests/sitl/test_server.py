@@ -14,6 +14,8 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+
+from sitl.params import decode_value
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as M
 
@@ -137,7 +139,7 @@ def test_newcomer_client_connects_and_reads_telemetry_and_parameters(serve):
     assert set(params) == {p.name for p in PARAM_SPECS}
     assert {pv.param_count for pv in params.values()} == {len(PARAM_SPECS)}
     assert params["COM_OF_LOSS_T"].param_value == pytest.approx(1.0)
-    assert params["SIM_LOCKSTEP"].param_value == 0
+    assert decode_value(params["SIM_LOCKSTEP"].param_value, params["SIM_LOCKSTEP"].param_type) == 0
     # When it sets a parameter
     conn.mav.param_set_send(1, 1, b"COM_OF_LOSS_T", 0.5, M.MAV_PARAM_TYPE_REAL32)
     pv = s.recv("PARAM_VALUE")
@@ -230,7 +232,7 @@ def test_lockstep_does_not_advance_while_the_client_only_listens(serve):
     # and it is still ready to talk: a parameter read is answered at once, whatever the tick
     s.conn.mav.param_request_read_send(1, 1, b"SIM_LOCKSTEP", -1)
     pv = s.recv("PARAM_VALUE")
-    assert (pv.param_id, pv.param_value) == ("SIM_LOCKSTEP", 1.0)
+    assert (pv.param_id, decode_value(pv.param_value, pv.param_type)) == ("SIM_LOCKSTEP", 1.0)
 
 
 def _advance(srv: SitlServer, timeout: float = 2.0) -> bool:
