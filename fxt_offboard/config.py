@@ -24,7 +24,7 @@ from typing import Any, TypeVar
 
 T = TypeVar("T")
 
-__all__ = ["ConfigError", "field", "from_table", "load_toml", "check_keys", "to_table"]
+__all__ = ["ConfigError", "field", "from_table", "load_toml", "check_keys", "to_table", "check_fields", "out_of_range"]
 
 
 class ConfigError(ValueError):
@@ -96,15 +96,47 @@ def _describe(meta: Mapping[str, Any], base: str) -> str:
     return " ".join(parts)
 
 
-def _check_range(x: float, meta: Mapping[str, Any], source: str, key: str, base: str) -> None:
-    bad = (
+def out_of_range(x: float, meta: Mapping[str, Any]) -> bool:
+    """Whether ``x`` violates the ``min``/``max`` (inclusive) or ``gt``/``lt`` (exclusive) bounds."""
+    return bool(
         ("min" in meta and x < meta["min"])
         or ("max" in meta and x > meta["max"])
         or ("gt" in meta and not x > meta["gt"])
         or ("lt" in meta and not x < meta["lt"])
     )
-    if bad:
+
+
+def _check_range(x: float, meta: Mapping[str, Any], source: str, key: str, base: str) -> None:
+    if out_of_range(x, meta):
         raise ConfigError(source, key, _describe(meta, base), x)
+
+
+def check_fields(obj: Any) -> None:
+    """Range-check a numeric config dataclass against its :func:`field` metadata (``__post_init__``).
+
+    Honours ``min``/``max``/``gt``/``lt`` on every number, element-wise on tuples, and ``length``;
+    ``None`` is accepted for optional fields; non-finite numbers are rejected unless an explicit upper
+    bound admits them. Raises ``ValueError`` naming the field, so building a dataclass directly is as
+    strict as loading it from TOML with :func:`from_table`.
+    """
+    for f in dataclasses.fields(obj):
+        v = getattr(obj, f.name)
+        if v is None:
+            continue
+        meta = f.metadata
+        values = v if isinstance(v, tuple) else (v,)
+        want = meta.get("length")
+        if want is not None and len(values) != want:
+            raise ValueError(f"{f.name}: expected {want} values, got {v!r}")
+        for x in values:
+            if isinstance(x, bool) or not isinstance(x, (int, float)):
+                raise ValueError(f"{f.name}: expected numbers, got {v!r}")
+            if math.isnan(x) or (math.isinf(x) and "max" not in meta and "lt" not in meta):
+                raise ValueError(f"{f.name}: expected finite numbers, got {v!r}")
+            if out_of_range(x, meta):
+                lim = ", ".join(f"{k} {meta[k]}" for k in ("min", "gt", "max", "lt") if k in meta)
+                unit = f" [{meta['unit']}]" if meta.get("unit") else ""
+                raise ValueError(f"{f.name}: expected {lim}{unit}, got {v!r}")
 
 
 def _number(v: Any, meta: Mapping[str, Any], source: str, key: str, want_int: bool) -> float | int:

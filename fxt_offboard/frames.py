@@ -29,6 +29,7 @@ __all__ = [
     "euler_enu_flu_from_ned_frd",
     "yaw_ned_from_enu",
     "yaw_enu_from_ned",
+    "quat_mul",
 ]
 
 V3 = tuple[float, float, float]
@@ -56,7 +57,8 @@ def flu_from_frd(v: Sequence[float]) -> V3:
     return (v[0], -v[1], -v[2])
 
 
-def _qmul(a: Sequence[float], b: Sequence[float]) -> Q:
+def quat_mul(a: Sequence[float], b: Sequence[float]) -> Q:
+    """Hamilton product a (x) b of quaternions (w, x, y, z)."""
     aw, ax, ay, az = a
     bw, bx, by, bz = b
     return (
@@ -78,12 +80,12 @@ def _canon(q: Q) -> Q:
 
 def q_ned_frd_from_enu_flu(q: Sequence[float]) -> Q:
     """Attitude quaternion (w, x, y, z), FLU->ENU  ->  FRD->NED."""
-    return _canon(_qmul(_qmul(_Q_A, q), _Q_B))
+    return _canon(quat_mul(quat_mul(_Q_A, q), _Q_B))
 
 
 def q_enu_flu_from_ned_frd(q: Sequence[float]) -> Q:
     """Attitude quaternion (w, x, y, z), FRD->NED  ->  FLU->ENU (A and B are their own inverses)."""
-    return _canon(_qmul(_qmul(_Q_A, q), _Q_B))
+    return _canon(quat_mul(quat_mul(_Q_A, q), _Q_B))
 
 
 def _wrap(a: float) -> float:

@@ -31,8 +31,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from fxt_offboard.config import field
-from sitl.rate_control import check_fields
+from fxt_offboard.config import check_fields, field
+from fxt_offboard.frames import quat_mul
 
 __all__ = [
     "PositionGains",
@@ -105,17 +105,6 @@ class PositionGains:
 
 
 # ------------------------------------------------------------------------------------------ quaternions
-def _qmul(a: Sequence[float], b: Sequence[float]) -> Quat:
-    aw, ax, ay, az = a
-    bw, bx, by, bz = b
-    return (
-        aw * bw - ax * bx - ay * by - az * bz,
-        aw * bx + ax * bw + ay * bz - az * by,
-        aw * by - ax * bz + ay * bw + az * bx,
-        aw * bz + ax * by - ay * bx + az * bw,
-    )
-
-
 def _qconj(q: Sequence[float]) -> Quat:
     return (q[0], -q[1], -q[2], -q[3])
 
@@ -233,13 +222,13 @@ class AttitudeController:
         if abs(qd_red[1]) > 1.0 - 1e-5 or abs(qd_red[2]) > 1.0 - 1e-5:
             qd_red = qd  # upside down: the reduced attitude is not unique, use the full one
         else:
-            qd_red = _qmul(qd_red, q)
+            qd_red = quat_mul(qd_red, q)
         # mix: full tilt plus yaw_weight of the remaining rotation about the thrust axis
-        qm = _qcanonical(_qmul(_qconj(qd_red), qd))
+        qm = _qcanonical(quat_mul(_qconj(qd_red), qd))
         w = _clamp(qm[0], -1.0, 1.0)
         z = _clamp(qm[3], -1.0, 1.0)
-        qd = _qmul(qd_red, (math.cos(yw * math.acos(w)), 0.0, 0.0, math.sin(yw * math.asin(z))))
-        qe = _qcanonical(_qmul(_qconj(q), qd))
+        qd = quat_mul(qd_red, (math.cos(yw * math.acos(w)), 0.0, 0.0, math.sin(yw * math.asin(z))))
+        qe = _qcanonical(quat_mul(_qconj(q), qd))
         kp = self._p
         rate = [2.0 * qe[1] * kp[0], 2.0 * qe[2] * kp[1], 2.0 * qe[3] * kp[2]]
         if yaw_rate_ff:

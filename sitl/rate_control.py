@@ -18,51 +18,15 @@ No time, I/O or MAVLink here: the caller owns the clock and passes ``dt``.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any
 
-from fxt_offboard.config import field
+from fxt_offboard.config import check_fields, field
 
-__all__ = ["RateGains", "RateController", "default_rate_gains", "check_fields"]
+__all__ = ["RateGains", "RateController", "default_rate_gains"]
 
 V3 = tuple[float, float, float]
-
-
-def check_fields(obj: Any) -> None:
-    """Range-check a config dataclass against its ``config.field`` metadata.
-
-    Honours ``min``/``max`` (inclusive), ``gt``/``lt`` (exclusive) on every number, element-wise on
-    tuples; ``None`` is accepted for optional fields. Non-finite numbers are rejected unless an
-    explicit bound admits them. Raises ``ValueError`` naming the field, so direct construction is
-    as strict as loading from TOML (:func:`fxt_offboard.config.from_table`).
-    """
-    for f in dataclasses.fields(obj):
-        v = getattr(obj, f.name)
-        if v is None:
-            continue
-        meta = f.metadata
-        values = v if isinstance(v, tuple) else (v,)
-        want = meta.get("length")
-        if want is not None and len(values) != want:
-            raise ValueError(f"{f.name}: expected {want} values, got {v!r}")
-        for x in values:
-            if isinstance(x, bool) or not isinstance(x, (int, float)):
-                raise ValueError(f"{f.name}: expected numbers, got {v!r}")
-            if math.isnan(x) or (math.isinf(x) and "max" not in meta and "lt" not in meta):
-                raise ValueError(f"{f.name}: expected finite numbers, got {v!r}")
-            bad = (
-                ("min" in meta and x < meta["min"])
-                or ("max" in meta and x > meta["max"])
-                or ("gt" in meta and not x > meta["gt"])
-                or ("lt" in meta and not x < meta["lt"])
-            )
-            if bad:
-                lim = ", ".join(f"{k} {meta[k]}" for k in ("min", "gt", "max", "lt") if k in meta)
-                unit = f" [{meta['unit']}]" if meta.get("unit") else ""
-                raise ValueError(f"{f.name}: expected {lim}{unit}, got {v!r}")
 
 
 @dataclass(frozen=True)
