@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import enum
+from collections import deque
 import logging
 import os
 import struct
@@ -29,6 +30,7 @@ from fxt_offboard import frames
 from fxt_offboard.control.controllers import CascadeController, Reference, VehicleState
 from fxt_offboard.fastlink import FastMessage, check_v2, frame_v2, v2_msgid
 from fxt_offboard.mission import Mission
+from fxt_offboard.predictor import DelayPredictor
 from fxt_offboard.px4 import SIM_EPOCH_US, AutoSub, Main, decode_custom_mode
 from fxt_offboard.flight_from_tlog import meta_texts
 from fxt_offboard.signing import enable_signing
@@ -100,6 +102,9 @@ class OffboardClient:
         self.odometry = None
         self.odometry_repeats = 0  # the same tick's state received again (lockstep resend)
         self.stale_states = 0  # states older than the newest one, dropped
+        self.odometry_wall: float | None = None  # wall time the newest state arrived
+        self._rtt: deque[float] = deque(maxlen=25)  # TIMESYNC round trips [s]
+        self._ts_sent: dict[int, float] = {}
         self.sim_stamps = False  # stamp tlog entries with simulated time (lockstep)
         self.texts: list[str] = []
         self.bad_frames = 0
@@ -190,6 +195,7 @@ class OffboardClient:
                 self.stale_states += 1  # overtaken on the link: never step back to an older state
                 return
         self.odometry = odo
+        self.odometry_wall = self.wall()
 
     def _parse_slow(self, frame: bytes) -> int:
         e0 = self.parser.total_receive_errors
@@ -211,7 +217,7 @@ class OffboardClient:
     @property
     def _wanted(self) -> set[int]:
         ids = {M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_COMMAND_ACK, M.MAVLINK_MSG_ID_PARAM_VALUE,
-               M.MAVLINK_MSG_ID_STATUSTEXT}
+               M.MAVLINK_MSG_ID_STATUSTEXT, M.MAVLINK_MSG_ID_TIMESYNC}
         for name in self.handlers:
             mid = getattr(M, f"MAVLINK_MSG_ID_{name}", None)
             if mid is not None:
@@ -232,6 +238,10 @@ class OffboardClient:
             self._set_odometry(msg)
         elif t == "PARAM_VALUE" and src == AUTOPILOT:
             self.params[msg.param_id] = decode_value(msg.param_value, msg.param_type)
+        elif t == "TIMESYNC" and src == AUTOPILOT and msg.tc1 != 0:
+            sent = self._ts_sent.pop(msg.ts1, None)
+            if sent is not None:
+                self._rtt.append(self.wall() - sent)
         elif t == "STATUSTEXT" and src == AUTOPILOT:
             txt = msg.text
             self.texts.append(txt)
@@ -256,6 +266,22 @@ class OffboardClient:
         p = list(params) + [0.0] * (7 - len(params))
         self.acks.pop(cmd, None)
         self.send(self.enc.command_long_encode(AUTOPILOT[0], AUTOPILOT[1], cmd, 0, *p))
+
+    def timesync(self) -> None:
+        """Ask the autopilot for a TIMESYNC answer (tc1 = 0); its round trip measures the link."""
+        key = int(self.wall() * 1e9)
+        self._ts_sent[key] = self.wall()
+        if len(self._ts_sent) > 50:
+            self._ts_sent.pop(next(iter(self._ts_sent)))
+        self.send(self.enc.timesync_encode(0, key))
+
+    @property
+    def rtt(self) -> float | None:
+        """Median TIMESYNC round trip [s] (None before the first answer)."""
+        if not self._rtt:
+            return None
+        r = sorted(self._rtt)
+        return r[len(r) // 2]
 
     def set_interval(self, msg_id: int, interval_s: float) -> None:
         self.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, interval_s * 1e6)
@@ -328,6 +354,7 @@ class FlyOptions:
     land_timeout: float = 30.0  # s sim time for landing and auto-disarm
     spin: bool = False  # lockstep: busy-poll for the next state (when the autopilot is another process)
     rt_priority: int = 0  # real time: SCHED_FIFO priority for the control loop (0: leave the scheduler alone)
+    delay_comp: bool = True  # real time, motors: predict the state over the link's dead time (predictor.py)
 
     def __post_init__(self) -> None:
         if self.output not in ("motors", "rates"):
@@ -367,6 +394,8 @@ class OffboardFlight:
         self._t_land: float | None = None
         self.land_requested = False
         self._last_setpoint: bytes | None = None
+        self.predictor = (DelayPredictor(mission.airframe, mission.control_dt)
+                          if options.delay_comp and options.output == "motors" and not options.lockstep else None)
 
     # -------------------------------------------------------------- setup
     def connect(self) -> None:
@@ -482,7 +511,17 @@ class OffboardFlight:
         state = state_from_odometry(odo)
         ref_pos, ref_vel, yaw, yaw_rate = self.mission.reference(t)
         ref = Reference(ref_pos, ref_vel, yaw, yaw_rate)
-        cmd = self.ctrl.step(t, state, ref, self.mission.control_dt)
+        pred = self.predictor
+        if pred is not None and self.client.rtt is not None and self.client.odometry_wall is not None:
+            # the command meets the vehicle one round trip after the state left it (plus its age here)
+            c = self.client
+            t_apply = t + (c.wall() - c.odometry_wall) + c.rtt
+            state_c = pred.predict(state, t, t_apply)
+            rp, rv, ry, ryr = self.mission.reference(t_apply)
+            cmd = self.ctrl.step(t_apply, state_c, Reference(rp, rv, ry, ryr), self.mission.control_dt)
+            pred.record(t_apply, cmd.rotor)
+        else:
+            cmd = self.ctrl.step(t, state, ref, self.mission.control_dt)
         self.ticks += 1
         # mode/arm commands go out before the setpoint that answers the tick, so a lockstep autopilot
         # always handles them before it steps, however it happens to read its socket (determinism)
@@ -563,6 +602,8 @@ class OffboardFlight:
             last = now
             c.poll()
             k += 1
+            if k % max(1, int(round(0.1 / dt))) == 0:
+                c.timesync()  # 10 Hz link round-trip measurement
             if c.autopilot_wall is not None and now - c.autopilot_wall > self.opt.link_timeout:
                 # like MAVSDK's 3 s heartbeat timeout, but any frame from the autopilot proves it alive
                 raise FlightError(f"autopilot lost: nothing received for {self.opt.link_timeout:g} s")
