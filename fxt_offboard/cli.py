@@ -132,7 +132,7 @@ def _fly_options(args: argparse.Namespace):
 
     # a separate process flies against a separate SITL process: busy-poll in lockstep
     return FlyOptions(output=args.output, lockstep=not args.realtime, spin=True,
-                      rt_priority=10 if args.realtime else 0)
+                      rt_priority=10 if args.realtime else 0, delay_comp=not args.no_delay_comp)
 
 
 def _faults(args: argparse.Namespace):
@@ -209,7 +209,7 @@ def cmd_run(args: argparse.Namespace) -> int:
             _key(args)  # a bad key file fails here, before two processes start
             r = run_both(Path(args.mission), name, args.profile, args.output, tlog, lockstep=not args.realtime,
                          speed=args.speed, quiet=args.quiet, signing_key_file=args.signing_key,
-                         faults=_faults(args))
+                         faults=_faults(args), extra_fly_args=("--no-delay-comp",) if args.no_delay_comp else ())
             if r.relay is not None:
                 st = r.relay
                 print(f"link faults: dropped {st.dropped['down']}/{st.forwarded['down']} down, "
@@ -406,6 +406,8 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument("--tlog", type=Path, help="record every frame (and the controller's internals) here")
         s.add_argument("--realtime", action="store_true", help="real-time clock instead of lockstep")
         s.add_argument("--signing-key", type=Path, help="MAVLink 2 signing: key file (32 bytes or a passphrase)")
+        s.add_argument("--no-delay-comp", action="store_true",
+                       help="real time, motors: do not predict the state over the link's round trip")
         s.add_argument("-q", "--quiet", action="store_true", help="no progress output")
         if name == "fly":
             s.add_argument("--connect", default="udpin:127.0.0.1:14540", help="udpin:HOST:PORT or udpout:HOST:PORT")
