@@ -174,7 +174,10 @@ def cmd_fly(args: argparse.Namespace) -> int:
             print(f"tlog kept: {args.tlog}", file=sys.stderr)
         return 1
     print(f"{out.reason}: {out.ticks} ticks, t = {out.t_end:.2f} s"
-          + (f", tlog {args.tlog}" if args.tlog else ""))
+          + (f", tlog {args.tlog}" if args.tlog else "")
+          + (f"; {out.bad_frames} bad frames received" if out.bad_frames else "")
+          + (f"; {out.unsigned_rejected} unsigned or badly signed frames ignored" if out.unsigned_rejected else "")
+          + (f"; {out.invalid_ticks} controller ticks rejected (non-finite input)" if out.invalid_ticks else ""))
     if out.periods:
         from fxt_offboard.metrics import period_jitter
 

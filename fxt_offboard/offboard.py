@@ -369,6 +369,8 @@ class FlightOutcome:
     t_end: float = 0.0
     invalid_ticks: int = 0
     periods: list = field(default_factory=list)  # wall-clock tick periods (real-time mode) [s]
+    bad_frames: int = 0  # frames received with a bad CRC or unparseable
+    unsigned_rejected: int = 0  # frames refused for a missing or wrong signature
 
 
 class OffboardFlight:
@@ -545,7 +547,7 @@ class OffboardFlight:
             log.warning("interrupted: landing")
             return self._finish_after_interrupt()
         return FlightOutcome(True, "mission complete", self.ticks, self._t_last, self.ctrl.invalid_ticks,
-                             getattr(self, "periods", []))
+                             getattr(self, "periods", []), self.client.bad_frames, self.client.unsigned_rejected)
 
     _t_last = 0.0
 

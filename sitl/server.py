@@ -113,6 +113,8 @@ class SitlServer:
         self.peer_seen = False
         self.free_running = not lockstep
         self._stop = False
+        self._bad_seen = (0, 0, 0, 0)
+        self._bad_warned = -1e9
 
     def stop(self) -> None:
         self._stop = True
@@ -125,7 +127,23 @@ class SitlServer:
             for data in ep.recv_all():
                 self.ap.receive(link, data, self.sim_time)
                 n += 1
+        if n:
+            self._report_bad_input()
         return n
+
+    def _report_bad_input(self) -> None:
+        """A warning at most every 5 s of wall time while garbage or refused input keeps coming."""
+        c = self.ap.counters
+        bad = (c.bad_frames, c.setpoints_rejected, c.stranger_ignored, self.ap.unsigned_rejected)
+        if bad == self._bad_seen:
+            return
+        now = time.monotonic()
+        if now - self._bad_warned < 5.0:
+            return
+        d = [b - a for a, b in zip(self._bad_seen, bad)]
+        log.warning("input refused since last report: %d bad frames, %d setpoints rejected, %d from strangers, "
+                    "%d unsigned/badly signed", *d)
+        self._bad_seen, self._bad_warned = bad, now
 
     def _tick(self) -> None:
         ap, v = self.ap, self.vehicle
