@@ -52,23 +52,15 @@ def _controllers(arg: str) -> list[str]:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
+    from fxt_offboard.compare import fly_all
     from fxt_offboard.control.gains import load_profile
-    from fxt_offboard.metrics import compute_metrics
-    from fxt_offboard.mission import load_mission
     from fxt_offboard.report import metrics_table, write_json
-    from fxt_offboard.simulate import simulate
 
-    mission = load_mission(args.mission)
-    if args.control_rate is not None:
-        mission = replace(mission, control_rate_hz=float(args.control_rate))
+    mission = _load(args)
     profile = load_profile(args.profile)
     names = _controllers(args.controller)
-    logs, results = {}, {}
-    for name in names:
-        label = f"{name} on {mission.name}"
-        flog = simulate(mission, name, profile, progress=None if args.quiet else Progress(label))
-        logs[name] = flog
-        results[name] = compute_metrics(flog, mission.metrics)
+    logs, results = fly_all(mission, profile, names,
+                            None if args.quiet else (lambda name: Progress(f"{name} on {mission.name}")))
     print(f"mission {mission.name} ({mission.source}), profile {profile.name}, "
           f"plant {mission.plant_rate_hz:g} Hz RK4, control {mission.control_rate_hz:g} Hz")
     print(metrics_table(results, step_stat="mean"))

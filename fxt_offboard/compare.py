@@ -27,9 +27,10 @@ from fxt_offboard.control.gains import Profile
 from fxt_offboard.metrics import compute_metrics
 from fxt_offboard.mission import Mission
 from fxt_offboard.report import metrics_markdown, write_json
+from fxt_offboard.simlog import FlightLog
 from fxt_offboard.simulate import simulate
 
-__all__ = ["compare", "versions"]
+__all__ = ["compare", "fly_all", "versions"]
 
 
 def versions() -> dict[str, str]:
@@ -48,17 +49,25 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def fly_all(mission: Mission, profile: Profile, controllers: Sequence[str],
+            progress: Callable[[str], Callable[[float], None] | None] | None = None
+            ) -> tuple[dict[str, FlightLog], dict[str, dict]]:
+    """Every controller flown in process; their flight logs and metrics, by name."""
+    logs, results = {}, {}
+    for name in controllers:
+        flog = simulate(mission, name, profile, progress=progress(name) if progress else None)
+        logs[name] = flog
+        results[name] = compute_metrics(flog, mission.metrics)
+    return logs, results
+
+
 def compare(mission: Mission, profile: Profile, controllers: Sequence[str], out_dir: Path, command: str,
             profile_file: Path | None = None, plots: bool = True,
             progress: Callable[[str], Callable[[float], None] | None] | None = None) -> dict[str, dict]:
     """Fly every controller, write the report folder, return the metrics per controller."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    logs, results = {}, {}
-    for name in controllers:
-        flog = simulate(mission, name, profile, progress=progress(name) if progress else None)
-        logs[name] = flog
-        results[name] = compute_metrics(flog, mission.metrics)
+    logs, results = fly_all(mission, profile, controllers, progress)
     meta = {"mission": mission.name, "profile": profile.name, "plant_rate_hz": mission.plant_rate_hz,
             "control_rate_hz": mission.control_rate_hz, "command": command}
     write_json(out / "metrics.json", results, meta)
