@@ -15,7 +15,7 @@ import struct
 
 from pymavlink.dialects.v20 import common as mavlink
 
-__all__ = ["FastMessage", "frame_v2", "check_v2", "v2_msgid", "crc16"]
+__all__ = ["FastMessage", "frame_v2", "check_v2", "v2_msgid", "crc16", "reset_parser"]
 
 _HDR = struct.Struct("<BBBBBBBHB")
 _CRC = struct.Struct("<H")
@@ -89,3 +89,15 @@ def check_v2(frame: bytes, crc_extra: int) -> bool:
         return False
     c = crc16(bytes((crc_extra,)), crc16(frame[1:n - 2]))
     return c == (frame[n - 2] | (frame[n - 1] << 8))
+
+
+def reset_parser(mav) -> None:
+    """Forget a pymavlink parser's partial frame (its signing state is kept).
+
+    Over UDP every datagram stands alone: bytes left over from a truncated frame must not be glued
+    to the next datagram, or a hostile datagram could swallow the next COMMAND_ACK.
+    """
+    mav.buf = bytearray()
+    mav.buf_index = 0
+    mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+    mav.have_prefix_error = False

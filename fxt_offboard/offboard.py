@@ -28,7 +28,7 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from fxt_offboard import frames
 from fxt_offboard.control.controllers import CascadeController, Reference, VehicleState
-from fxt_offboard.fastlink import FastMessage, check_v2, frame_v2, v2_msgid
+from fxt_offboard.fastlink import FastMessage, check_v2, frame_v2, reset_parser, v2_msgid
 from fxt_offboard.mission import Mission
 from fxt_offboard.predictor import DelayPredictor
 from fxt_offboard.px4 import SIM_EPOCH_US, AutoSub, Main, decode_custom_mode
@@ -118,8 +118,7 @@ class OffboardClient:
 
     @property
     def unsigned_rejected(self) -> int:
-        sg = self.parser.signing
-        return sg.reject_count + sg.badsig_count if self.signed else 0
+        return self.parser.signing.reject_count if self.signed else 0  # (bad signatures included)
 
     # -------------------------------------------------------------- io
     def _stamp(self) -> int | None:
@@ -144,6 +143,12 @@ class OffboardClient:
     def send(self, msg) -> None:
         self.enc.send(msg)
 
+    def pack(self, msg) -> bytes:
+        """Pack a message with our ids, next sequence number and (when signing) signature."""
+        buf = msg.pack(self.enc)
+        self.enc.seq = (self.enc.seq + 1) & 0xFF
+        return bytes(buf)
+
     def send_frame(self, frame: bytes) -> None:
         """Send an already packed frame (fast path) and log it."""
         self._emit(frame)
@@ -164,6 +169,9 @@ class OffboardClient:
         wanted = self._wanted
         for data in self.ep.recv_all():
             for fr in split_frames(data):
+                if fr[0] != 0xFD and fr[0] != 0xFE:
+                    self.bad_frames += 1  # not even the start of a frame: nothing to log or parse
+                    continue
                 if tlog is not None:
                     tlog.write(fr, self._stamp())
                 if not self.signed and len(fr) >= 12 and fr[0] == 0xFD and not fr[2] & 0x01 and len(fr) == 12 + fr[1]:
@@ -204,6 +212,8 @@ class OffboardClient:
         except (M.MAVError, struct.error, ValueError, IndexError, TypeError):
             self.bad_frames += 1
             return 0
+        finally:
+            reset_parser(self.parser)
         self.bad_frames += self.parser.total_receive_errors - e0
         k = 0
         for msg in msgs:
@@ -395,7 +405,7 @@ class OffboardFlight:
         self._tries = 0
         self._t_land: float | None = None
         self.land_requested = False
-        self._last_setpoint: bytes | None = None
+        self._last_setpoint: Callable[[], bytes] | None = None
         self.predictor = (DelayPredictor(mission.airframe, mission.control_dt)
                           if options.delay_comp and options.output == "motors" and not options.lockstep else None)
 
@@ -435,18 +445,18 @@ class OffboardFlight:
             k = 1.0 / self.omega_max
             controls = [min(max(w * k, 0.0), 1.0) for w in cmd.rotor]
             # wire order: time_usec, controls[8], group_mlx, target_system, target_component
-            self._last_setpoint = frame_v2(c.enc, _ACT, _ACT.payload(t_us, *controls, 0.0, 0.0, 0.0, 0.0, 0,
-                                                                     AUTOPILOT[0], AUTOPILOT[1]))
-            c.send_frame(self._last_setpoint)
+            payload = _ACT.payload(t_us, *controls, 0.0, 0.0, 0.0, 0.0, 0, AUTOPILOT[0], AUTOPILOT[1])
+            # (a resend is packed again: new sequence number and, when signing, a new signature timestamp)
+            self._last_setpoint = lambda: frame_v2(c.enc, _ACT, payload)
+            c.send_frame(self._last_setpoint())
         else:
             rates = frames.frd_from_flu(cmd.rate_sp)
             thr = min(max(cmd.thrust_sp / self.thrust_max, 0.0), 1.0)
             mask = M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
             msg = c.enc.set_attitude_target_encode(t_us // 1000, AUTOPILOT[0], AUTOPILOT[1], mask,
                                                    [1.0, 0.0, 0.0, 0.0], rates[0], rates[1], rates[2], thr)
-            self._last_setpoint = msg.pack(c.enc)
-            c.enc.seq = (c.enc.seq + 1) & 0xFF
-            c.send_frame(self._last_setpoint)
+            self._last_setpoint = lambda: c.pack(msg)
+            c.send_frame(self._last_setpoint())
 
     def _internals(self, t_us: int, ref: Reference, cmd) -> None:
         st = self.ctrl.status
@@ -570,7 +580,7 @@ class OffboardFlight:
                 # the autopilot said this tick again: our answer was lost, send it again (no recompute)
                 c.odometry_repeats = 0
                 if self._last_setpoint is not None:
-                    c.send_frame(self._last_setpoint)
+                    c.send_frame(self._last_setpoint())
             if c.wall() - t_wait > self.opt.link_timeout:
                 raise FlightError(f"autopilot silent for {self.opt.link_timeout:g} s (no state, no heartbeat)")
             if not (self.opt.spin and spin_readable([c.ep], SPIN_S)):

@@ -35,7 +35,10 @@ def load_key(path: str | Path) -> bytes:
         raise SigningError(f"{p}: cannot read the signing key ({exc.strerror})") from None
     if len(data) == 32:
         return data
-    text = data.decode("utf-8", errors="strict").strip() if data else ""
+    try:
+        text = data.decode("utf-8").strip() if data else ""
+    except UnicodeDecodeError:
+        raise SigningError(f"{p}: {len(data)} bytes that are neither a 32-byte key nor a UTF-8 passphrase") from None
     if not text:
         raise SigningError(f"{p}: empty signing key file (expected 32 bytes or a passphrase)")
     return hashlib.sha256(text.encode()).digest()

@@ -19,7 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink
 from pymavlink.generator.mavcrc import x25crc
 
 from fxt_offboard import frames
-from fxt_offboard.fastlink import FastMessage, check_v2, frame_v2, v2_msgid
+from fxt_offboard.fastlink import FastMessage, check_v2, frame_v2, reset_parser, v2_msgid
 from fxt_offboard.telemetry import GT_ARRAY_ID, GT_ARRAY_NAME
 from fxt_offboard.px4 import SIM_EPOCH_US, AutoSub, Main, custom_mode, mode_name
 from fxt_offboard.signing import enable_signing
@@ -278,7 +278,7 @@ class Autopilot:
     @property
     def unsigned_rejected(self) -> int:
         """Frames refused for a missing or wrong signature (signing on)."""
-        return sum(lk.parser.signing.reject_count + lk.parser.signing.badsig_count for lk in self.links)
+        return sum(lk.parser.signing.reject_count for lk in self.links)  # (bad signatures included)
 
     def receive(self, link: Link, data: bytes, now: float) -> None:
         """Parse a datagram from ``link`` and act on every valid message in it.
@@ -312,6 +312,8 @@ class Autopilot:
             msgs = []
             self.counters.bad_frames += 1
             log.debug("unparseable datagram on %s: %s", link.name, exc)
+        finally:
+            reset_parser(p)  # a datagram stands alone: no partial frame carried into the next
         self.counters.bad_frames += p.total_receive_errors - errors0
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":

@@ -189,6 +189,7 @@ class SitlServer:
                 t_wait = clock.now()
                 while not self._stop:
                     if self.try_advance():
+                        last_hb_wall = clock.now()  # only a server paused for a whole second repeats itself
                         break
                     w = clock.now()
                     if self.peer_seen and w - t_wait > ap.params["SIM_LS_TIMEOUT"]:
