@@ -149,7 +149,10 @@ def _number(v: Any, meta: Mapping[str, Any], source: str, key: str, want_int: bo
                 raise ConfigError(source, key, _describe(meta, base), v)
             v = int(v)
     else:
-        v = float(v)
+        try:
+            v = float(v)
+        except OverflowError:
+            raise ConfigError(source, key, _describe(meta, "a finite number"), "an integer too large for a float") from None
         if not math.isfinite(v):
             raise ConfigError(source, key, _describe(meta, "a finite number"), v)
     _check_range(v, meta, source, key, base)

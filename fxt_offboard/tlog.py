@@ -314,6 +314,7 @@ class TlogStats:
     frames_v1: int = 0
     frames_v2: int = 0
     signed: int = 0
+    timestamps_repaired: int = 0  # kept frames whose timestamp was garbage, given their neighbour's
 
     @property
     def frames(self) -> int:
@@ -327,6 +328,33 @@ class TlogStats:
 
     def as_dict(self) -> dict[str, int]:
         return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+_MAX_NEIGHBOUR_JUMP_US = 3 * 86400 * 10**6
+
+
+def _repair_timestamps(t: np.ndarray) -> int:
+    """Give a kept frame whose timestamp is days away from both neighbours (garbage read as its
+    timestamp after a resync) the previous entry's timestamp, in place; returns how many."""
+    n = len(t)
+    if n < 2:
+        return 0
+    ti = t.astype(np.int64)
+    d_prev = np.full(n, np.iinfo(np.int64).max)
+    d_next = np.full(n, np.iinfo(np.int64).max)
+    d_prev[1:] = np.abs(ti[1:] - ti[:-1])
+    d_next[:-1] = np.abs(ti[:-1] - ti[1:])
+    bad = (d_prev > _MAX_NEIGHBOUR_JUMP_US) & (d_next > _MAX_NEIGHBOUR_JUMP_US)
+    if n >= 3:
+        # neighbours that agree with each other vouch for the time base
+        ok_pair = np.zeros(n, dtype=bool)
+        ok_pair[1:-1] = np.abs(ti[2:] - ti[:-2]) <= _MAX_NEIGHBOUR_JUMP_US
+        ok_pair[0] = ok_pair[-1] = True
+        bad &= ok_pair
+    idx = np.flatnonzero(bad)
+    for i in idx:
+        t[i] = t[i - 1] if i > 0 else t[i + 1]
+    return int(len(idx))
 
 
 def _wire_dtype(cls: type) -> np.dtype:
@@ -397,6 +425,7 @@ class TlogContents:
         n = len(e)
         if n:
             self.time_us = sliding_window_view(buf, 8)[e].copy().view(">u8").reshape(n).astype(np.uint64)
+            stats.timestamps_repaired += _repair_timestamps(self.time_us)
         else:
             self.time_us = np.zeros(0, dtype=np.uint64)
         magic = buf[e + 8]
