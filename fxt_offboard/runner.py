@@ -28,6 +28,8 @@ __all__ = ["serve_sitl", "fly", "run_both", "RunResult", "free_udp_ports"]
 
 log = logging.getLogger(__name__)
 
+TLOG_FLUSH_S = 0.1
+
 
 def serve_sitl(mission: Mission, lockstep: bool, speed: float, bind: str, port: int, remote_port: int,
                gcs_port: int | None, gcs_remote_port: int | None, max_sim_time: float | None = None,
@@ -55,7 +57,9 @@ def fly(mission: Mission, controller: str, profile: Profile, options: FlyOptions
         signing_key: bytes | None = None) -> FlightOutcome:
     """Fly ``mission`` through the autopilot at ``connect``; the tlog is closed (kept) whatever happens."""
     ep = endpoint_from_url(connect)
-    tlog = TlogWriter(tlog_path) if tlog_path is not None else None
+    # flush every 0.1 s of wall time: a killed process loses at most that, which is about 1 s of
+    # simulated flight when lockstep runs at 10x real time
+    tlog = TlogWriter(tlog_path, flush_interval_s=TLOG_FLUSH_S) if tlog_path is not None else None
     try:
         client = OffboardClient(ep, tlog=tlog, signing_key=signing_key)
         ctrl = make_controller(controller, mission.airframe, profile)
