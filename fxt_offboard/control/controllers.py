@@ -161,8 +161,6 @@ class CascadeController:
                 ba = eso_betas(e.mode, e.w_o_att, e.poles, e.literal)
                 self.obs_trans = Eso((bp,) * 3)
                 self.obs_rot = Eso((ba,) * 3, wrap_last=True)
-        self._est_t, self._upd_t = _observer_io(self.obs_trans)
-        self._est_r, self._upd_r = _observer_io(self.obs_rot)
         self.filt_pos = FxtCommandFilter(sig_pos, a, b, clamp)
         self.filt_att = FxtCommandFilter(sig_att, a, b, clamp)
         self.prefilter = AttitudePrefilter(c.prefilter_wf)
@@ -233,7 +231,7 @@ class CascadeController:
 
         # --- disturbance estimate d_hat[k] (algebraic in the current measurement)
         obs_t = self.obs_trans
-        d_hat = self._est_t(pos, vel) if obs_t is not None else (0.0, 0.0, 0.0)
+        d_hat = obs_t.estimate_from(pos, vel) if obs_t is not None else (0.0, 0.0, 0.0)
         d_use = self.qfilter.step(d_hat, dt)
 
         # --- step 2 (3.5)/(3.26): u_xi = v_d_dot - d_hat - e1 - K2 sig(e2) - B2 sig(e2)
@@ -258,7 +256,7 @@ class CascadeController:
         e4 = (eta_dot[0] - w_d[0], eta_dot[1] - w_d[1], eta_dot[2] - w_d[2])
         cn = coriolis_n(tr, eta_dot, w_b, self.j0) if c.coriolis else (0.0, 0.0, 0.0)
         obs_r = self.obs_rot
-        tau_hat = self._est_r(state.euler, eta_dot) if obs_r is not None else (0.0, 0.0, 0.0)
+        tau_hat = obs_r.estimate_from(state.euler, eta_dot) if obs_r is not None else (0.0, 0.0, 0.0)
 
         # --- step 4 (3.60) + Cn (erratum E8): normalized torque [rad/s^2]
         tau_n = (cn[0] + w_d_dot[0] - e3[0] - tau_hat[0] - s4[0](e4[0]),
@@ -293,9 +291,9 @@ class CascadeController:
         tau_n_app = w_inv_mul(tr, (net[0] / j0[0], net[1] / j0[1], net[2] / j0[2]))
         rot_model = (tau_n_app[0] - cn[0], tau_n_app[1] - cn[1], tau_n_app[2] - cn[2])
         if obs_t is not None:
-            self._upd_t(pos, vel, trans_model, dt)
+            obs_t.update_from(pos, vel, trans_model, dt)
         if obs_r is not None:
-            self._upd_r(state.euler, eta_dot, rot_model, dt)
+            obs_r.update_from(state.euler, eta_dot, rot_model, dt)
 
         # --- telemetry
         st.euler_cmd = eta_c
@@ -312,17 +310,6 @@ class CascadeController:
         st.tilt_limited = limited
         rate_sp = w_mul(tr, w_d)
         return Command(t_app, tq_app, om, rate_sp, thrust_d, sat, True)
-
-
-def _observer_io(obs: Afxtdo | Eso | None):
-    """``(estimate(output, rate), update(output, rate, model, dt))`` for either observer, bound once:
-    the AFxTDO works on the measured rate alone, the ESO on the output and its rate."""
-    if obs is None:
-        return None, None
-    if isinstance(obs, Afxtdo):
-        est, upd = obs.estimate, obs.update
-        return (lambda y, s: est(s)), (lambda y, s, model, dt: upd(s, model, dt))
-    return obs.estimate, obs.update
 
 
 def make_controller(name: str, airframe: Airframe, profile: Profile) -> CascadeController:

@@ -122,6 +122,13 @@ class Afxtdo:
         self._d_hat = (out[0], out[1], out[2])
         return self._d_hat
 
+    # the controllers' common observer interface (measured output, its rate): the AFxTDO needs the rate only
+    def estimate_from(self, y: Vec3, rate: Vec3) -> Vec3:
+        return self.estimate(rate)
+
+    def update_from(self, y: Vec3, rate: Vec3, model: Vec3, dt: float) -> None:
+        self.update(rate, model, dt)
+
     def update(self, s: Vec3, model: Vec3, dt: float) -> None:
         """Advance by explicit Euler with the known model acceleration and the last ``d_hat``."""
         if self.s_hat is None:
@@ -177,6 +184,12 @@ class Eso:
             self.z = [[y[i], rate[i], 0.0] for i in range(3)]
         z = self.z
         return (z[0][2], z[1][2], z[2][2])
+
+    def estimate_from(self, y: Vec3, rate: Vec3) -> Vec3:
+        return self.estimate(y, rate)
+
+    def update_from(self, y: Vec3, rate: Vec3, model: Vec3, dt: float) -> None:
+        self.update(y, rate, model, dt)
 
     def update(self, y: Vec3, rate: Vec3, model: Vec3, dt: float) -> None:
         if self.z is None:
