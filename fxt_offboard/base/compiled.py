@@ -8,6 +8,11 @@ used everywhere) and compiles them into the cores. numba is imported, and a core
 loaded from its disk cache, at the core's first call; real-time processes load theirs up front
 (:func:`load_all`). ``NUMBA_DISABLE_JIT=1`` runs everything as plain Python, without numba.
 
+Processes that start together on an empty cache (a LocalCluster's workers, the SITL and the
+offboard, :mod:`fxt_offboard.sim.warm`) do not compile a core twice: a core is compiled or loaded
+under an exclusive file lock of its own, so a second process waits for the first and loads what it
+wrote, or compiles another core meanwhile.
+
 Caching: numba judges a cached core fresh by the file of its entry point only, although the
 functions it inlines live in other files; an edited law would then keep running in its old
 compiled form. So the cores' cache entries carry one stamp for every source file that can be
@@ -17,18 +22,28 @@ compiled into them (:data:`COMPILED_SOURCES`): any change there recompiles them.
 from __future__ import annotations
 
 import hashlib
+import logging
 import math
 import os
+import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
+try:
+    import fcntl
+except ImportError:  # not on Windows: cores are then compiled without the cross-process lock
+    fcntl = None
+
 __all__ = ["compiled", "jitable", "Compiled", "load_all", "jit_disabled", "hypot", "COMPILED_SOURCES",
-           "source_stamp", "A1", "A2"]
+           "source_stamp", "A1", "A2", "A3"]
 
 # array types of the compiled entry points (C-contiguous float64)
 A1 = "float64[::1]"
 A2 = "float64[:, ::1]"
+A3 = "float64[:, :, ::1]"
 
 OPTIONS = {"cache": True, "error_model": "numpy"}
+_LOG = logging.getLogger(__name__)
 
 _ROOT = Path(__file__).resolve().parents[2]
 #: the folders whose Python files make up the compiled cores (entry points and what they inline)
@@ -62,6 +77,7 @@ class _Numba:
 
     def __init__(self) -> None:
         self.njit = None
+        self.stamp = ""
         self.pending: list = []  # jitable functions not yet registered with numba
         self.cores: list[Compiled] = []
 
@@ -78,7 +94,7 @@ class _Numba:
         from numba.core import caching
         from numba.extending import register_jitable
 
-        stamp = source_stamp()
+        stamp = self.stamp = source_stamp()
 
         class Stamped:
             """numba judges a cached core fresh by its entry point's file only: ours carry one stamp
@@ -135,10 +151,40 @@ class Compiled:
             else:
                 njit = _NUMBA.get()
                 if self.prepare is not None:
-                    self.prepare()
-                self._run = (njit(self.signature, **self.options) if self.signature
-                             else njit(**self.options))(self.py_func)
+                    self.prepare()  # the cores this one links, each under its own lock, before this one's
+                with self._locked():
+                    self._run = (njit(self.signature, **self.options) if self.signature
+                                 else njit(**self.options))(self.py_func)
         return self._run
+
+    def lock_path(self) -> Path:
+        """The file locked while this core is compiled or loaded (one per core, source stamp and
+        cache folder)."""
+        where = hashlib.sha256(f"{_NUMBA.stamp}{os.environ.get('NUMBA_CACHE_DIR', '')}".encode()).hexdigest()
+        return (Path(tempfile.gettempdir()) / f"fxt-offboard-numba-{os.getuid()}"
+                / f"{where[:16]}-{self.__module__}.{self.__qualname__}.lock")
+
+    @contextmanager
+    def _locked(self):
+        """Held while the core is compiled or loaded: one process compiles, the others then load."""
+        if fcntl is None:
+            yield
+            return
+        _NUMBA.get()
+        path = self.lock_path()
+        try:
+            path.parent.mkdir(exist_ok=True)
+            f = open(path, "a")
+        except OSError as exc:  # an unwritable temporary folder: compile unlocked, as before
+            _LOG.debug("compiling %s without a lock (%s)", self, exc)
+            yield
+            return
+        with f:
+            fcntl.flock(f, fcntl.LOCK_EX)
+            try:
+                yield
+            finally:
+                fcntl.flock(f, fcntl.LOCK_UN)
 
     def __call__(self, *args):
         run = self._run

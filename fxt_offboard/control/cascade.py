@@ -336,8 +336,9 @@ def _tick(cp, cs, inp, out, err):
     _put3(out, OUT_TRANS_MODEL, trans_model)
     _put3(out, OUT_ROT_MODEL, rot_model)
     if cp[CP_OBS_T] == OBS_AFXTDO:
-        out[OUT_H_HAT_T:OUT_H_HAT_T + 3] = cs[CS_OBS_T + 3:CS_OBS_T + 6]
-        out[OUT_H_HAT_R:OUT_H_HAT_R + 3] = cs[CS_OBS_R + 3:CS_OBS_R + 6]
+        for i in range(3):  # element by element: a slice assignment costs seconds of compile time
+            out[OUT_H_HAT_T + i] = cs[CS_OBS_T + 3 + i]
+            out[OUT_H_HAT_R + i] = cs[CS_OBS_R + 3 + i]
     out[OUT_TILT_LIMITED] = 1.0 if limited else 0.0
 
 

@@ -9,13 +9,17 @@ from contextlib import contextmanager
 import numba
 from numba import prange
 
-from fxt_offboard.base.compiled import compiled
+from fxt_offboard.base.compiled import A1, A2, A3, compiled
 from fxt_offboard.sim.engine import fly, link_cores
 
 __all__ = ["fly_group", "available_threads", "threads"]
 
+_I1 = "int64[::1]"
 
-@compiled(parallel=True, prepare=link_cores)
+
+# a signature, as every core has: compiled when loaded (under the cross-process lock), not at a first call
+@compiled(signature=f"void({A2}, {A3}, {A2}, {A2}, {A2}, {A2}, {A3}, {A3}, boolean[::1], {A3}, {_I1}, {A1}, {A1}, "
+                    f"{_I1}, {_I1}, {A2}, {A3}, {_I1})", parallel=True, prepare=link_cores)
 def fly_group(pp, dist, cp, cs, x, ref_t, ref_v, noise, noisy, hist, d, dt, h, sub, n_ticks, out, log, flown):
     """Whole runs ``i`` of a group in parallel: row ``i`` of every argument is one run's
     :func:`fly_ticks` argument (tables padded: disturbance rows of kind ``DIST_NONE``, reference

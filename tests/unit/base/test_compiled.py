@@ -4,15 +4,19 @@ compiled and interpreted code alike, and a cache that goes stale with any compil
 from __future__ import annotations
 
 import math
+import os
 import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
-from numba import njit
+from fxt_offboard.base.compiled import COMPILED_SOURCES, compiled, hypot, source_stamp
 
-from fxt_offboard.base.compiled import COMPILED_SOURCES, hypot, source_stamp
-
-_hypot_c = njit(lambda a, b: hypot(a, b))
+# compiled as the cores are (which registers the jitable hypot with numba first), not cached
+_hypot_c = compiled(lambda a, b: hypot(a, b), signature="float64(float64, float64)", cache=False)
 
 
 @pytest.mark.parametrize("scale", [1e-300, 1e-3, 1.0, 1e5, 1e300])
@@ -45,3 +49,45 @@ def test_the_cache_stamp_changes_with_any_compiled_source(tmp_path):
     law.write_text(law.read_text() + "\n# edited\n")
     # Then the stamp every compiled core is cached under changes
     assert source_stamp(folders) != before
+
+
+_LOAD_TRUTH = """
+from sitl.plant import kernels as K
+st = K.truth.load().stats
+print(sum(st.cache_hits.values()), sum(st.cache_misses.values()))
+"""
+
+
+def _waiters(path) -> int:
+    """Processes blocked on an flock of ``path`` (Linux's /proc/locks: ``->`` marks a waiter)."""
+    ino = os.stat(path).st_ino
+    return sum(1 for line in Path("/proc/locks").read_text().splitlines() if "->" in line and f":{ino} " in line)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(120)
+@pytest.mark.skipif(not Path("/proc/locks").exists(), reason="reads Linux's /proc/locks")
+def test_processes_starting_on_an_empty_cache_compile_a_core_once(tmp_path):
+    import fcntl
+
+    from sitl.plant import kernels as K
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    # Given the lock of a core held, and two processes started on an empty cache that both need it
+    lock = subprocess.run([sys.executable, "-c", "from sitl.plant import kernels as K; from fxt_offboard.base.compiled "
+                           "import _NUMBA; _NUMBA.get(); print(K.truth.lock_path())"],
+                          env=env, capture_output=True, text=True, check=True).stdout.strip()
+    Path(lock).parent.mkdir(exist_ok=True)
+    with open(lock, "a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        procs = [subprocess.Popen([sys.executable, "-c", _LOAD_TRUTH], env=env, stdout=subprocess.PIPE, text=True)
+                 for _ in range(2)]
+        # Then both wait on the lock
+        while _waiters(lock) < 2:
+            assert all(p.poll() is None for p in procs), "a process did not wait for the lock"
+            time.sleep(0.05)
+        fcntl.flock(f, fcntl.LOCK_UN)
+    # When it is released: one compiles the core and writes the cache, the other loads what it wrote
+    counts = sorted(tuple(map(int, p.communicate(timeout=100)[0].split())) for p in procs)
+    assert counts == [(0, 1), (1, 0)], counts
+    assert K.truth.lock_path().name.endswith("sitl.plant.kernels.truth_impl.lock")

@@ -1,0 +1,77 @@
+"""Fill numba's disk cache with every compiled core ahead of use, on two processes at once.
+
+A clean install compiles the cores at their first use, one after the other: about 20 s of one
+core's time, most of it the controller cascade (docs/results.md, "Speed"). Two processes that take
+the cores in different orders compile them side by side; the cross-process lock of
+:mod:`fxt_offboard.base.compiled` keeps them (and any other process started meanwhile, such as a
+LocalCluster's workers) from compiling a core twice. With a filled cache each process only loads.
+
+``python -m fxt_offboard.sim.warm`` fills the cache and waits; :func:`start` does it in the
+background (the test suite starts it first thing, so that the flights of its first tests load the
+cores instead of compiling them one by one).
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import time
+
+from fxt_offboard.base.compiled import Compiled, jit_disabled
+from fxt_offboard.control import cascade as C
+from fxt_offboard.sim import engine as E
+from fxt_offboard.sim import parallel as P
+from sitl.plant import kernels as K
+
+__all__ = ["CORES", "ORDERS", "load", "start"]
+
+#: every compiled core by name
+CORES: dict[str, Compiled] = {
+    "cascade": C.cascade_step, "derivatives": K.derivatives, "advance": K.advance, "truth": K.truth,
+    "measure": E.measure_tick, "record": E.record_tick, "fly_ticks": E.fly_ticks, "fly_group": P.fly_group,
+}
+
+#: the order each warming process takes them in: the first starts with the cascade (the longest,
+#: about half of the total), the second with the plant and the two halves of a tick; the loops
+#: that link them come last, each waiting on the lock of whatever it links that is still compiling
+ORDERS: tuple[tuple[str, ...], ...] = (
+    ("cascade", "fly_ticks", "fly_group"),
+    ("advance", "derivatives", "truth", "measure", "record", "fly_group", "fly_ticks", "cascade"),
+)
+
+
+def load(names=tuple(CORES)) -> dict[str, float]:
+    """Compile or load ``names`` in this process, in this order; the seconds each took."""
+    took = {}
+    for name in names:
+        t0 = time.perf_counter()
+        CORES[name].load()
+        took[name] = time.perf_counter() - t0
+    return took
+
+
+def start(processes: int = 2) -> list[subprocess.Popen]:
+    """Warm the cache in ``processes`` background processes (none under ``NUMBA_DISABLE_JIT``);
+    the caller waits for them, or not."""
+    if jit_disabled():
+        return []
+    return [subprocess.Popen([sys.executable, "-m", "fxt_offboard.sim.warm", "--order", str(i % len(ORDERS))],
+                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+            for i in range(processes)]
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m fxt_offboard.sim.warm", description=__doc__.splitlines()[0])
+    ap.add_argument("--order", type=int, choices=range(len(ORDERS)), default=None,
+                    help="take the cores in this one order, in this process (default: all orders, one process each)")
+    args = ap.parse_args(argv)
+    if args.order is None:
+        codes = [p.wait() for p in start(len(ORDERS))]
+        return max(codes, default=0)
+    load(ORDERS[args.order])
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
