@@ -31,6 +31,9 @@ def add_parser(sub) -> None:
     s.add_argument("controller", help=f"one of {', '.join(CONTROLLERS)}")
     s.add_argument("--train", required=True, metavar="CAMPAIGN", help="training campaign file (or a bundled name); "
                                                                         "its first profile gives the untuned keys")
+    s.add_argument("--validate", metavar="CAMPAIGN", help="write the best of the --top trials on this validation "
+                                                          "campaign (a file or a bundled name) instead of the best trial")
+    s.add_argument("--top", type=int, default=10, metavar="K", help="trials flown on --validate (default 10)")
     s.add_argument("--trials", type=int, default=200, metavar="N", help="finished trials the study should hold")
     s.add_argument("--storage", default="sqlite:///tune.db", metavar="URL", help="study database (SQLAlchemy URL)")
     s.add_argument("--study", metavar="NAME", help="study name (default: CONTROLLER-CAMPAIGN)")
@@ -58,7 +61,7 @@ def _progress(quiet: bool):
 def _check(args: argparse.Namespace) -> None:
     if args.controller.lower() not in CONTROLLERS:
         raise UserError(f"unknown controller {args.controller!r}: expected one of {', '.join(CONTROLLERS)}")
-    for opt in ("trials", "workers", "in_flight"):
+    for opt in ("trials", "workers", "in_flight", "top"):
         v = getattr(args, opt)
         if v is not None and v < 1:
             raise UserError(f"--{opt.replace('_', '-')}: expected a number >= 1, got {v}")
@@ -77,14 +80,20 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigError(camp.source, "campaign.profiles", "a base profile", list(camp.profiles))
     cfg = TuneConfig(ctrl, load_schema(ctrl, args.schema), camp, args.trials, args.storage, args.study,
                      args.sampler, args.seed, args.in_flight)
+    validation = load_campaign(args.validate) if args.validate else None
     check_storage(args.storage)
     out = output_dir(args.out or Path("tuning") / ctrl, "--out")
     logging.getLogger("distributed").setLevel(logging.ERROR)
     logging.getLogger("optuna").setLevel(logging.WARNING)  # (the trials are reported below, one line each)
-    res = tune(cfg, out, args.scheduler, args.workers, command_line(), _progress(args.quiet))
+    res = tune(cfg, out, args.scheduler, args.workers, command_line(), _progress(args.quiet), validation, args.top)
     o = res.objective
-    print(f"{ctrl}: {res.finished} trials ({res.flown} flown now) in {res.wall_s:.0f} s; best #{res.best_trial} "
-          f"{res.best_value:.5g}; written gains {o.value:.5g} (window RMSE {o.rmse:.4g}, saturation "
+    if res.selection is not None:
+        sel = res.selection
+        print(f"validation on {sel.campaign.name}: " + ", ".join(
+            f"#{c.trial} {c.value:.5g}" + (f" ({c.failures} failed)" if c.failures else "") for c in sel.candidates)
+            + f"; written #{sel.chosen.trial}")
+    print(f"{ctrl}: {res.finished} trials ({res.flown} flown now) in {res.wall_s:.0f} s; written #{res.best_trial} "
+          f"(objective {res.best_value:.5g}), its gains as written {o.value:.5g} (window RMSE {o.rmse:.4g}, saturation "
           f"{100 * o.saturation:.2f} %, {o.failures} failures)")
     print(", ".join(str(p) for p in res.files))
     return 0

@@ -18,7 +18,7 @@ from fxt_offboard.campaign.runner import dask_client
 from fxt_offboard.campaign.spec import Campaign
 from fxt_offboard.control.controllers import CONTROLLERS
 from fxt_offboard.control.gains import load_profile, profile_path
-from fxt_offboard.tuning.objective import RMSE_AXES, Objective, objective, submit_specs, training_specs
+from fxt_offboard.tuning.objective import FAILURE_COST, RMSE_AXES, SAT_WEIGHT, Objective, objective, submit_specs, training_specs
 
 __all__ = ["Cell", "evaluate_profiles", "write_evaluation", "markdown", "pairs"]
 
@@ -68,8 +68,8 @@ def markdown(cells: Sequence[Cell], campaigns: Sequence[str]) -> str:
     """Two tables: the objective per campaign, and the mean window RMSE per axis on each campaign."""
     keys = list(dict.fromkeys((c.controller, c.profile) for c in cells))
     at = {(c.controller, c.profile, c.campaign): c.objective for c in cells}
-    lines = ["Objective (mean over the runs of the mean window RMSE of x, y, z [m] and yaw [rad] plus 0.1 x rotor "
-             "saturation; a failed run counts 10); failures in parentheses when any.", "",
+    lines = [f"Objective (mean over the runs of the mean window RMSE of x, y, z [m] and yaw [rad] plus {SAT_WEIGHT} x "
+             f"rotor saturation; a failed run counts {FAILURE_COST:g}); failures in parentheses when any.", "",
              "| controller | profile | " + " | ".join(campaigns) + " |", "|---|---|" + "---|" * len(campaigns)]
     for ctrl, prof in keys:
         cells_txt = []

@@ -26,8 +26,10 @@ __all__ = ["FAILURE_COST", "SAT_WEIGHT", "RMSE_AXES", "Objective", "run_cost", "
 
 #: cost of a run that diverged or could not be flown (about 500 times a good run's)
 FAILURE_COST = 10.0
-#: penalty per unit of the fraction of rotor samples at a rotor limit (m, rad)
-SAT_WEIGHT = 0.1
+#: penalty per unit of the fraction of rotor samples at a rotor limit (m, rad): a rotor at a limit
+#: 10 % of the time costs as much as 50 mm of RMSE, so that the optimizer does not buy accuracy with
+#: saturation, which leaves no authority for a scenario it has not seen (docs/tuning.md)
+SAT_WEIGHT = 0.5
 #: the window RMSE columns averaged per run
 RMSE_AXES = ("rmse_window_x", "rmse_window_y", "rmse_window_z", "rmse_window_yaw")
 

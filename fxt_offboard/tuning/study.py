@@ -33,7 +33,7 @@ from fxt_offboard.base.config import ConfigError
 from fxt_offboard.campaign.spec import Campaign
 from fxt_offboard.control.gains import Profile, load_profile, profile_path
 from fxt_offboard.mission.loader import missions_dir
-from fxt_offboard.tuning.objective import run_failed, objective, submit_specs, training_specs
+from fxt_offboard.tuning.objective import FAILURE_COST, SAT_WEIGHT, objective, run_failed, submit_specs, training_specs
 from fxt_offboard.tuning.schema import SearchSpace
 
 __all__ = ["TuneConfig", "TrialReport", "TuneResult", "open_study", "run_study", "check_storage", "campaign_sha256", "SAMPLERS", "finished_trials"]
@@ -142,7 +142,7 @@ def campaign_sha256(camp: Campaign) -> str:
 
 def _identity(cfg: TuneConfig) -> dict[str, Any]:
     return {"controller": cfg.controller, "campaign": cfg.campaign.name, "campaign_sha256": campaign_sha256(cfg.campaign),
-            "params": cfg.space.names()}
+            "params": cfg.space.names(), "objective": {"saturation_weight": SAT_WEIGHT, "failure_cost": FAILURE_COST}}
 
 
 def finished_trials(study: optuna.Study) -> int:

@@ -1,5 +1,5 @@
 """``fxt tune`` as a library call: run (or resume) the study on a Dask client of the campaign engine,
-then write the best gains as ``tuned-<controller>.toml`` with its provenance, the trials as JSON and
+choose the gains (the best trial, or the best of the top trials on a validation campaign), then write them as ``tuned-<controller>.toml`` with its provenance, the trials as JSON and
 Optuna's figures (docs/tuning.md)."""
 
 from __future__ import annotations
@@ -15,11 +15,13 @@ import optuna
 from optuna.trial import TrialState
 
 from fxt_offboard.base.config import ConfigError
+from fxt_offboard.campaign.spec import Campaign
 from fxt_offboard.campaign.runner import dask_client
 from fxt_offboard.control.gains import load_profile
 from fxt_offboard.tuning.objective import FAILURE_COST, SAT_WEIGHT, Objective, evaluate
 from fxt_offboard.tuning.plots import export_plots
 from fxt_offboard.tuning.profile_file import package_versions, rounded, tuned_profile, write_profile
+from fxt_offboard.tuning.select import Selection, select_on, top_trials
 from fxt_offboard.tuning.study import TrialReport, TuneConfig, campaign_sha256, open_study, run_study
 
 __all__ = ["tune", "TuneOutcome", "TRIALS"]
@@ -27,6 +29,7 @@ __all__ = ["tune", "TuneOutcome", "TRIALS"]
 log = logging.getLogger(__name__)
 
 TRIALS = "trials.json"
+VALIDATION = "validation.json"
 
 
 @dataclass(frozen=True)
@@ -39,6 +42,14 @@ class TuneOutcome:
     flown: int
     wall_s: float
     files: tuple[Path, ...]
+    selection: Selection | None = None
+
+
+def _write_json(data, path: Path) -> Path:
+    tmp = path.with_name(path.name + ".part")
+    tmp.write_text(json.dumps(data, indent=1))
+    os.replace(tmp, path)
+    return path
 
 
 def _trials_json(study: optuna.Study, path: Path) -> Path:
@@ -46,17 +57,15 @@ def _trials_json(study: optuna.Study, path: Path) -> Path:
              "user_attrs": {k: v for k, v in t.user_attrs.items() if k not in ("host", "pid")},
              "duration_s": t.duration.total_seconds() if t.duration else None}
             for t in study.get_trials(deepcopy=False)]
-    tmp = path.with_name(path.name + ".part")
-    tmp.write_text(json.dumps(rows, indent=1))
-    os.replace(tmp, path)
-    return path
+    return _write_json(rows, path)
 
 
 def _provenance(cfg: TuneConfig, command: str, best: optuna.trial.FrozenTrial, obj: Objective,
-                finished: int) -> dict:
+                finished: int, sel: Selection | None) -> dict:
+    chosen = {"selection": sel.provenance()} if sel else {}
     return {"command": command or "(library call)", "versions": package_versions(), "seed": cfg.seed,
             "sampler": cfg.sampler, "study": f"{cfg.study_name} in {cfg.storage}",
-            "trials": f"{finished} finished, best #{best.number} (objective {best.value:.6g})",
+            "trials": f"{finished} finished, written #{best.number} (objective {best.value:.6g})", **chosen,
             "training_campaign": f"{cfg.campaign.name} ({cfg.campaign.source})",
             "training_campaign_sha256": campaign_sha256(cfg.campaign),
             "base_profile": cfg.base_profile,
@@ -66,8 +75,10 @@ def _provenance(cfg: TuneConfig, command: str, best: optuna.trial.FrozenTrial, o
 
 
 def tune(cfg: TuneConfig, out: Path, scheduler: str | None = None, workers: int | None = None, command: str = "",
-         progress: Callable[[TrialReport], None] | None = None) -> TuneOutcome:
-    """Run the study and write its results into ``out``."""
+         progress: Callable[[TrialReport], None] | None = None, validation: Campaign | None = None,
+         top: int = 10) -> TuneOutcome:
+    """Run the study and write its results into ``out``: the best trial's gains, or with
+    ``validation`` those of the best on it of the ``top`` trials (:mod:`fxt_offboard.tuning.select`)."""
     base = load_profile(cfg.base_profile)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)  # (before the study: a folder that cannot be made fails first)
@@ -78,12 +89,16 @@ def tune(cfg: TuneConfig, out: Path, scheduler: str | None = None, workers: int 
         if not study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)):
             raise ConfigError(cfg.storage, f"study {cfg.study_name}", "at least one complete trial (every trial "
                               "failed or was pruned: widen or move the bounds of the search space)", "none")
-        best = study.best_trial
+        best, sel = study.best_trial, None
+        if validation is not None:
+            best, sel = select_on(client, cfg, top_trials(study, top), base, validation)
         gains = cfg.space.overrides(rounded(best.params), base)
         obj, _ = evaluate(client, cfg.campaign, cfg.controller, cfg.base_profile, gains)
     name = f"tuned-{cfg.controller}"
     profile = tuned_profile(base, name, f"{cfg.controller} gains tuned on campaign {cfg.campaign.name} "
                             f"({res.finished} trials, objective {obj.value:.4g}) over profile {base.name}", gains)
-    path = write_profile(out / f"{name}.toml", profile, _provenance(cfg, command, best, obj, res.finished))
+    path = write_profile(out / f"{name}.toml", profile, _provenance(cfg, command, best, obj, res.finished, sel))
     files = (path, _trials_json(study, out / TRIALS), *export_plots(study, out))
-    return TuneOutcome(path, obj, best.number, float(best.value), res.finished, res.flown, res.wall_s, files)
+    if sel is not None:
+        files += (_write_json(sel.as_dict(), out / VALIDATION),)
+    return TuneOutcome(path, obj, best.number, float(best.value), res.finished, res.flown, res.wall_s, files, sel)

@@ -85,6 +85,23 @@ def test_a_tiny_study_end_to_end_writes_a_profile_that_loads_and_flies_its_recor
     got = {(c["controller"], c["profile"]): c["value"] for c in cells}
     assert got == {("bc", "recommended"): start.value, ("bc", "tuned-bc"): tuned.value}
     assert "| bc | tuned-bc |" in r.stdout
+    # When the finished study is asked again, with a validation campaign of other draws
+    (tmp_path / "val.toml").write_text(TINY.replace('name = "tiny"', 'name = "val"').replace("seed = 3", "seed = 4"))
+    r = _fxt("tune", "bc", "--train", "tiny.toml", "--trials", "4", "--workers", "1", "--seed", "2", "--out", "sel",
+             "--validate", "val.toml", "--top", "3", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "trial " not in r.stderr  # no trial flown again: the budget was spent
+    # Then the written gains are those of the top-3 trial that flies the validation set best
+    sel = json.loads((tmp_path / "sel" / "validation.json").read_text())
+    top = sorted((t for t in trials if t["state"] == "COMPLETE"), key=lambda t: (t["value"], t["number"]))[:3]
+    assert [c["trial"] for c in sel["candidates"]] == [t["number"] for t in top]
+    val = load_campaign(tmp_path / "val.toml")
+    chosen = min(sel["candidates"], key=lambda c: (c["value"], c["train_value"]))
+    assert sel["chosen"] == chosen["trial"]
+    flown = objective(fly_specs(val, training_specs(val, "bc", str(tmp_path / "sel" / "tuned-bc.toml"))))
+    assert flown.value == chosen["value"]
+    assert f"written #{chosen['trial']} " in r.stdout
+    assert "#   selection = the best on campaign val " in (tmp_path / "sel" / "tuned-bc.toml").read_text()
 
 
 @pytest.mark.timeout(300)

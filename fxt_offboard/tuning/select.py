@@ -1,0 +1,91 @@
+"""Choosing the gains to ship: the study's best trial, or, with a validation campaign, the best on
+it of the study's top trials (docs/tuning.md, "Selection").
+
+An optimizer that keeps the best trial on the training scenarios ships gains at the edge of what
+those scenarios tolerate; a scenario they never showed can then diverge, which costs a failure
+(the objective's constant) where the profile it started from flies. Flying the ``top`` trials by
+training objective again on scenarios of the same distribution that neither the study nor the test
+uses, and keeping the best there, is the usual remedy (model selection on a validation set): it
+costs ``top`` campaigns of runs and no trial of the budget.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import optuna
+from dask.distributed import Client, wait
+from optuna.trial import TrialState
+
+from fxt_offboard.campaign.spec import Campaign
+from fxt_offboard.control.gains import Profile
+from fxt_offboard.tuning.objective import objective, submit_specs, training_specs
+from fxt_offboard.tuning.profile_file import rounded
+from fxt_offboard.tuning.study import TuneConfig, campaign_sha256
+
+__all__ = ["Candidate", "Selection", "top_trials", "select_on"]
+
+
+@dataclass(frozen=True)
+class Candidate:
+    """One of the top trials, flown on the validation campaign (its gains rounded as written)."""
+
+    trial: int
+    train_value: float
+    value: float
+    failures: int
+    runs: int
+
+
+@dataclass(frozen=True)
+class Selection:
+    campaign: Campaign
+    sha256: str
+    candidates: tuple[Candidate, ...]
+    chosen: Candidate
+
+    def provenance(self) -> str:
+        c = self.chosen
+        others = ", ".join(f"#{x.trial} {x.value:.4g}" + (f" ({x.failures} failed)" if x.failures else "")
+                           for x in self.candidates if x is not c)
+        return (f"the best on campaign {self.campaign.name} ({self.campaign.source}, sha256 {self.sha256}) of the "
+                f"top {len(self.candidates)} trials by training objective: #{c.trial}, {c.value:.6g} over {c.runs} "
+                f"runs, {c.failures} failed; the others {others or 'none'}")
+
+    def as_dict(self) -> dict:
+        return {"campaign": self.campaign.name, "source": str(self.campaign.source), "sha256": self.sha256,
+                "chosen": self.chosen.trial, "candidates": [vars(c) for c in self.candidates]}
+
+
+def top_trials(study: optuna.Study, top: int) -> list[optuna.trial.FrozenTrial]:
+    """The ``top`` complete trials with the lowest training objective, one per set of rounded gains."""
+    done = sorted(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)), key=lambda t: (t.value, t.number))
+    out, seen = [], set()
+    for t in done:
+        key = tuple(sorted(rounded(t.params).items()))
+        if key not in seen:
+            seen.add(key)
+            out.append(t)
+        if len(out) == top:
+            break
+    return out
+
+
+def select_on(client: Client, cfg: TuneConfig, trials: list[optuna.trial.FrozenTrial], base: Profile,
+              validation: Campaign) -> tuple[optuna.trial.FrozenTrial, Selection]:
+    """Fly every trial's written gains on ``validation`` (all at once on the cluster); the trial with
+    the lowest validation objective (ties: the lower training objective) and the record of the choice."""
+    flights = []
+    for t in trials:
+        gains: Mapping = cfg.space.overrides(rounded(t.params), base)
+        specs = training_specs(validation, cfg.controller, cfg.base_profile, gains)
+        flights.append((t, submit_specs(client, validation, specs)))
+    cands = []
+    for t, futures in flights:
+        wait(futures)
+        o = objective([r for f in futures for r in f.result()])
+        cands.append(Candidate(t.number, float(t.value), o.value, o.failures, o.runs))
+    chosen = min(cands, key=lambda c: (c.value, c.train_value))
+    trial = next(t for t in trials if t.number == chosen.trial)
+    return trial, Selection(validation, campaign_sha256(validation), tuple(cands), chosen)
