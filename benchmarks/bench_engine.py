@@ -153,8 +153,13 @@ def cold_compile() -> None:
         t0 = time.perf_counter()
         _run_py(ROOT, {"NUMBA_CACHE_DIR": d}, ["-c", _COLD])
         warm = time.perf_counter() - t0
-    print(f"   {n} cores with signatures: {float(cores):5.1f} s; the parallel batch loop: {float(group):5.1f} s; "
+    print(f"   {n} cores with signatures in one process: {float(cores):5.1f} s; then the first batch: {float(group):5.1f} s; "
           f"a later process loads them all from the cache: {warm:4.1f} s (interpreter start included)")
+    with tempfile.TemporaryDirectory() as d:
+        t0 = time.perf_counter()
+        _run_py(ROOT, {"NUMBA_CACHE_DIR": d}, ["-m", "fxt_offboard.sim.warm"])
+        two = time.perf_counter() - t0
+    print(f"   python -m fxt_offboard.sim.warm (two processes, interpreter starts included): {two:5.1f} s")
 
 
 def main() -> int:
