@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import optuna
 from dask.distributed import Client, wait
@@ -49,13 +50,21 @@ class Selection:
         c = self.chosen
         others = ", ".join(f"#{x.trial} {x.value:.4g}" + (f" ({x.failures} failed)" if x.failures else "")
                            for x in self.candidates if x is not c)
-        return (f"the best on campaign {self.campaign.name} ({self.campaign.source}, sha256 {self.sha256}) of the "
+        return (f"the best on campaign {self.campaign.name} ({_shown(self.campaign.source)}, sha256 {self.sha256}) of the "
                 f"top {len(self.candidates)} trials by training objective: #{c.trial}, {c.value:.6g} over {c.runs} "
                 f"runs, {c.failures} failed; the others {others or 'none'}")
 
     def as_dict(self) -> dict:
         return {"campaign": self.campaign.name, "source": str(self.campaign.source), "sha256": self.sha256,
                 "chosen": self.chosen.trial, "candidates": [vars(c) for c in self.candidates]}
+
+
+def _shown(path) -> str:
+    """A path under the working folder relative to it (as the training campaign's is given)."""
+    try:
+        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(path)
 
 
 def top_trials(study: optuna.Study, top: int) -> list[optuna.trial.FrozenTrial]:
