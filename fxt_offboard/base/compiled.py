@@ -160,6 +160,7 @@ class Compiled:
     def lock_path(self) -> Path:
         """The file locked while this core is compiled or loaded (one per core, source stamp and
         cache folder)."""
+        _NUMBA.get()  # (the source stamp)
         where = hashlib.sha256(f"{_NUMBA.stamp}{os.environ.get('NUMBA_CACHE_DIR', '')}".encode()).hexdigest()
         return (Path(tempfile.gettempdir()) / f"fxt-offboard-numba-{os.getuid()}"
                 / f"{where[:16]}-{self.__module__}.{self.__qualname__}.lock")
@@ -170,7 +171,6 @@ class Compiled:
         if fcntl is None:
             yield
             return
-        _NUMBA.get()
         path = self.lock_path()
         try:
             path.parent.mkdir(exist_ok=True)

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import subprocess
 import sys
-import time
 
 from fxt_offboard.base.compiled import Compiled, jit_disabled
 from fxt_offboard.control import cascade as C
@@ -41,14 +40,10 @@ ORDERS: tuple[tuple[str, ...], ...] = (
 )
 
 
-def load(names=tuple(CORES)) -> dict[str, float]:
-    """Compile or load ``names`` in this process, in this order; the seconds each took."""
-    took = {}
+def load(names=tuple(CORES)) -> None:
+    """Compile or load ``names`` in this process, in this order."""
     for name in names:
-        t0 = time.perf_counter()
         CORES[name].load()
-        took[name] = time.perf_counter() - t0
-    return took
 
 
 def start(processes: int = 2) -> list[subprocess.Popen]:

@@ -12,13 +12,11 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from dask.distributed import wait
-
 from fxt_offboard.campaign.runner import dask_client
 from fxt_offboard.campaign.spec import Campaign
 from fxt_offboard.control.controllers import CONTROLLERS
 from fxt_offboard.control.gains import load_profile, profile_path
-from fxt_offboard.tuning.objective import FAILURE_COST, RMSE_AXES, SAT_WEIGHT, Objective, objective, submit_specs, training_specs
+from fxt_offboard.tuning.objective import FAILURE_COST, RMSE_AXES, SAT_WEIGHT, Objective, score, submit
 
 __all__ = ["Cell", "evaluate_profiles", "write_evaluation", "markdown", "pairs"]
 
@@ -53,11 +51,8 @@ def evaluate_profiles(campaigns: Sequence[Campaign], profiles: Sequence[str], co
     """Every (controller, profile) of :func:`pairs` on every campaign, all submitted at once."""
     todo = pairs(profiles, controllers)
     with dask_client(scheduler, workers) as client:
-        jobs = [(camp, c, ref, name, submit_specs(client, camp, training_specs(camp, c, ref)))
-                for camp in campaigns for c, ref, name in todo]
-        wait([f for *_, fs in jobs for f in fs])
-        return [Cell(c, name, camp.name, objective([r for f in fs for r in f.result()]))
-                for camp, c, ref, name, fs in jobs]
+        jobs = [(camp, c, name, submit(client, camp, c, ref)) for camp in campaigns for c, ref, name in todo]
+        return [Cell(c, name, camp.name, score(fs)[0]) for camp, c, name, fs in jobs]
 
 
 def _fmt(x: float, scale: float = 1.0, digits: int = 4) -> str:

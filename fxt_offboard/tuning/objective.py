@@ -22,7 +22,7 @@ from fxt_offboard.campaign.runner import fly_specs
 from fxt_offboard.campaign.spec import Campaign, RunSpec, batches, expand
 
 __all__ = ["FAILURE_COST", "SAT_WEIGHT", "RMSE_AXES", "Objective", "run_cost", "run_failed", "objective", "training_specs",
-           "submit_specs", "evaluate"]
+           "submit_specs", "submit", "score", "evaluate"]
 
 #: cost of a run that diverged or could not be flown (about 500 times a good run's)
 FAILURE_COST = 10.0
@@ -93,10 +93,21 @@ def submit_specs(client: Client, camp: Campaign, specs: Sequence[RunSpec]) -> li
     return [client.submit(fly_specs, camp, part, pure=False, retries=2) for part in batches(specs, camp.batch_size)]
 
 
-def evaluate(client: Client, camp: Campaign, controller: str, profile: str,
-             gains: Mapping[str, Any] | None = None) -> tuple[Objective, list[dict]]:
-    """Fly ``camp``'s scenarios with one controller and profile; the objective and the rows."""
-    futures = submit_specs(client, camp, training_specs(camp, controller, profile, gains))
+def submit(client: Client, camp: Campaign, controller: str, profile: str,
+           gains: Mapping[str, Any] | None = None) -> list[Future]:
+    """``camp``'s scenarios flown by one controller and profile (and gains), as tasks; :func:`score`
+    them (submit several first to fly them at once)."""
+    return submit_specs(client, camp, training_specs(camp, controller, profile, gains))
+
+
+def score(futures: Sequence[Future]) -> tuple[Objective, list[dict]]:
+    """The objective and the rows of submitted runs, when they have flown."""
     wait(futures)
     rows = [r for f in futures for r in f.result()]
     return objective(rows), rows
+
+
+def evaluate(client: Client, camp: Campaign, controller: str, profile: str,
+             gains: Mapping[str, Any] | None = None) -> tuple[Objective, list[dict]]:
+    """Fly ``camp``'s scenarios with one controller and profile; the objective and the rows."""
+    return score(submit(client, camp, controller, profile, gains))

@@ -11,17 +11,16 @@ costs ``top`` campaigns of runs and no trial of the budget.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
 import optuna
-from dask.distributed import Client, wait
+from dask.distributed import Client
 from optuna.trial import TrialState
 
 from fxt_offboard.campaign.spec import Campaign
 from fxt_offboard.control.gains import Profile
-from fxt_offboard.tuning.objective import objective, submit_specs, training_specs
+from fxt_offboard.tuning.objective import score, submit
 from fxt_offboard.tuning.profile_file import rounded
 from fxt_offboard.tuning.study import TuneConfig, campaign_sha256
 
@@ -85,15 +84,11 @@ def select_on(client: Client, cfg: TuneConfig, trials: list[optuna.trial.FrozenT
               validation: Campaign) -> tuple[optuna.trial.FrozenTrial, Selection]:
     """Fly every trial's written gains on ``validation`` (all at once on the cluster); the trial with
     the lowest validation objective (ties: the lower training objective) and the record of the choice."""
-    flights = []
-    for t in trials:
-        gains: Mapping = cfg.space.overrides(rounded(t.params), base)
-        specs = training_specs(validation, cfg.controller, cfg.base_profile, gains)
-        flights.append((t, submit_specs(client, validation, specs)))
+    flights = [(t, submit(client, validation, cfg.controller, cfg.base_profile,
+                          cfg.space.overrides(rounded(t.params), base))) for t in trials]
     cands = []
     for t, futures in flights:
-        wait(futures)
-        o = objective([r for f in futures for r in f.result()])
+        o, _ = score(futures)
         cands.append(Candidate(t.number, float(t.value), o.value, o.failures, o.runs))
     chosen = min(cands, key=lambda c: (c.value, c.train_value))
     trial = next(t for t in trials if t.number == chosen.trial)

@@ -8,7 +8,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -74,18 +73,18 @@ def test_processes_starting_on_an_empty_cache_compile_a_core_once(tmp_path):
 
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
     # Given the lock of a core held, and two processes started on an empty cache that both need it
-    lock = subprocess.run([sys.executable, "-c", "from sitl.plant import kernels as K; from fxt_offboard.base.compiled "
-                           "import _NUMBA; _NUMBA.get(); print(K.truth.lock_path())"],
+    lock = subprocess.run([sys.executable, "-c", "from sitl.plant import kernels as K; print(K.truth.lock_path())"],
                           env=env, capture_output=True, text=True, check=True).stdout.strip()
     Path(lock).parent.mkdir(exist_ok=True)
     with open(lock, "a") as f:
         fcntl.flock(f, fcntl.LOCK_EX)
         procs = [subprocess.Popen([sys.executable, "-c", _LOAD_TRUTH], env=env, stdout=subprocess.PIPE, text=True)
                  for _ in range(2)]
-        # Then both wait on the lock
+        # Then both wait on the lock (neither ends while it is held)
         while _waiters(lock) < 2:
-            assert all(p.poll() is None for p in procs), "a process did not wait for the lock"
-            time.sleep(0.05)
+            for p in procs:
+                with pytest.raises(subprocess.TimeoutExpired):
+                    p.wait(timeout=0.02)  # (a process that ends here did not wait for the lock)
         fcntl.flock(f, fcntl.LOCK_UN)
     # When it is released: one compiles the core and writes the cache, the other loads what it wrote
     counts = sorted(tuple(map(int, p.communicate(timeout=100)[0].split())) for p in procs)
