@@ -22,9 +22,8 @@ from pathlib import Path
 
 import numpy as np
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
 
+from fxt_offboard.analysis.figure import agg_figure
 from fxt_offboard.analysis.metrics import MetricWindows
 from fxt_offboard.analysis.plots_common import MAX_BUCKETS, envelope, slug
 from fxt_offboard.base.rotations import wrap_pi
@@ -74,9 +73,8 @@ class _Canvas:
 
     def __init__(self, title: str, rows: int, cols: int, windows: MetricWindows | None, first: FlightLog,
                  width_ratios: Sequence[float] | None = None, height: float = 1.9, col_w: float = 3.3):
-        self.fig = Figure(figsize=(max(9.0, 1.2 + col_w * sum(width_ratios or [1.0] * cols)), 1.1 + height * rows),
-                          layout="constrained")
-        FigureCanvasAgg(self.fig)
+        self.fig = agg_figure((max(9.0, 1.2 + col_w * sum(width_ratios or [1.0] * cols)), 1.1 + height * rows),
+                              layout="constrained")
         self.fig.suptitle(title)
         self.axs = self.fig.subplots(rows, cols, squeeze=False, sharex="col",
                                      gridspec_kw={"width_ratios": width_ratios} if width_ratios else None)

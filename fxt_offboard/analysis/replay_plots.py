@@ -11,9 +11,9 @@ from typing import Any
 
 import numpy as np
 from matplotlib.axes import Axes
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from fxt_offboard.analysis.figure import agg_figure
 from fxt_offboard.analysis.plots_common import envelope
 from fxt_offboard.analysis.replay import log_start_us, mode_timeline, source_key, source_label
 from fxt_offboard.mavlink.tlog import TlogContents
@@ -102,8 +102,7 @@ class ModeMarks:
 
 
 def new_figure(title: str, rows: int, height: float = 2.0) -> tuple[Figure, list[Axes]]:
-    fig = Figure(figsize=(10.0, 0.9 + height * rows), layout="constrained")
-    FigureCanvasAgg(fig)
+    fig = agg_figure((10.0, 0.9 + height * rows), layout="constrained")
     fig.suptitle(title)
     axs = fig.subplots(rows, 1, sharex=True, squeeze=False)[:, 0].tolist()
     return fig, axs

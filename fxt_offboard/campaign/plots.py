@@ -9,14 +9,11 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+import pyarrow as pa
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pyarrow as pa  # noqa: E402
-
-from fxt_offboard.campaign.summary import column  # noqa: E402
+from fxt_offboard.analysis.figure import agg_figure
+from fxt_offboard.campaign.summary import column
 
 __all__ = ["campaign_plots"]
 
@@ -40,7 +37,8 @@ def _ok(table: pa.Table) -> np.ndarray:
 
 def _box(table: pa.Table, out: Path) -> Path:
     groups, ok = _groups(table), _ok(table)
-    fig, axs = plt.subplots(1, 4, figsize=(14, 4))
+    fig = agg_figure((14, 4))
+    axs = fig.subplots(1, 4)
     for ax, a in zip(axs, _AXES):
         col = column(table, f"rmse_window_{a}")
         data = [col[sel & ok & np.isfinite(col)] for _, sel in groups]
@@ -51,7 +49,6 @@ def _box(table: pa.Table, out: Path) -> Path:
     fig.tight_layout()
     path = out / "rmse_window_box.png"
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 
@@ -95,7 +92,8 @@ def _vs_keys(table: pa.Table, keys: Sequence[str], out: Path) -> list[Path]:
         if np.unique(x[np.isfinite(x)]).size < 3:
             continue
         panels = _cases(table, [k for k in keys if k != key], x)
-        fig, axs = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4), squeeze=False)
+        fig = agg_figure((5.5 * len(panels), 4))
+        axs = fig.subplots(1, len(panels), squeeze=False)
         for ax, (label, case) in zip(axs[0], panels):
             for name, sel in groups:
                 m = sel & ok & case & np.isfinite(x) & np.isfinite(y)
@@ -114,7 +112,6 @@ def _vs_keys(table: pa.Table, keys: Sequence[str], out: Path) -> list[Path]:
         fig.tight_layout()
         path = out / f"rmse_vs_{_safe(key)}.png"
         fig.savefig(path, dpi=110)
-        plt.close(fig)
         paths.append(path)
     return paths
 
@@ -162,8 +159,8 @@ def _settling(table: pa.Table, keys: Sequence[str], out: Path, bounds: dict[str,
     profiles = list(dict.fromkeys(table.column("profile").to_pylist()))
     prof = np.array(table.column("profile").to_pylist())
     cases = _cases(table, [k for k in keys if not k.startswith("mission.steps")], size)
-    fig, axs = plt.subplots(len(cases), len(profiles), figsize=(5 * len(profiles), 3.8 * len(cases)),
-                            squeeze=False, sharey=True)
+    fig = agg_figure((5 * len(profiles), 3.8 * len(cases)))
+    axs = fig.subplots(len(cases), len(profiles), squeeze=False, sharey=True)
     for i, (label, case) in enumerate(cases):
         for j, p in enumerate(profiles):
             _settling_panel(axs[i][j], table, case & (prof == p), size, t, settled, bounds.get(p))
@@ -171,7 +168,6 @@ def _settling(table: pa.Table, keys: Sequence[str], out: Path, bounds: dict[str,
     fig.tight_layout()
     path = out / "settling_vs_step.png"
     fig.savefig(path, dpi=100)
-    plt.close(fig)
     return path
 
 
@@ -183,7 +179,8 @@ def _failure_maps(table: pa.Table, keys: Sequence[str], out: Path) -> Path | Non
     kx, ky = num[0], num[1]
     x, y = column(table, kx), column(table, ky)
     groups = _groups(table)
-    fig, axs = plt.subplots(1, len(groups), figsize=(3.5 * len(groups), 3.5), squeeze=False)
+    fig = agg_figure((3.5 * len(groups), 3.5))
+    axs = fig.subplots(1, len(groups), squeeze=False)
     for ax, (name, sel) in zip(axs[0], groups):
         ax.plot(x[sel & ~div], y[sel & ~div], ".", color="0.6", ms=3, label="flown")
         ax.plot(x[sel & div], y[sel & div], "x", color="r", ms=5, label="failed")
@@ -194,7 +191,6 @@ def _failure_maps(table: pa.Table, keys: Sequence[str], out: Path) -> Path | Non
     fig.tight_layout()
     path = out / "failure_map.png"
     fig.savefig(path, dpi=110)
-    plt.close(fig)
     return path
 
 

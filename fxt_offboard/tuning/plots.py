@@ -1,4 +1,7 @@
-"""Optuna's own figures of a study as PNG: the optimization history and the parameter importances."""
+"""Optuna's own figures of a study as PNG: the optimization history and the parameter importances.
+
+Optuna draws them through pyplot, in whatever backend the process has (matplotlib picks Agg where
+there is no display); each is saved and closed, never shown, and the backend is left as it was."""
 
 from __future__ import annotations
 
@@ -16,9 +19,6 @@ log = logging.getLogger(__name__)
 
 def export_plots(study: optuna.Study, out: Path) -> list[Path]:
     """``history.png`` and (with at least two complete trials) ``importances.png`` into ``out``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     from optuna.visualization import matplotlib as ovm
 
