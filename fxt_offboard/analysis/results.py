@@ -74,7 +74,7 @@ class Results(Mapping[str, dict]):
         if m is None:
             return f"profile {self.profile}"
         src = Path(m.source)
-        shown = f"bundled {src.name}" if src.parent == missions_dir() else str(src)
+        shown = f"bundled {src.name}" if src.resolve().parent == missions_dir() else str(src)
         return textwrap.fill(f"mission {m.name} ({shown}), profile {self.profile}, plant {m.plant_rate_hz:g} Hz "
                              f"RK4, control {m.control_rate_hz:g} Hz", width=DEFAULT_WIDTH, subsequent_indent="  ",
                              break_on_hyphens=False, break_long_words=False)

@@ -35,7 +35,7 @@ except ImportError:  # not on Windows: cores are then compiled without the cross
     fcntl = None
 
 __all__ = ["compiled", "jitable", "Compiled", "load_all", "jit_disabled", "hypot", "COMPILED_SOURCES",
-           "source_stamp", "A1", "A2", "A3"]
+           "source_stamp", "cache_internals_missing", "A1", "A2", "A3"]
 
 # array types of the compiled entry points (C-contiguous float64)
 A1 = "float64[::1]"
@@ -69,6 +69,23 @@ def jit_disabled() -> bool:
 def _ours(py_file: str) -> bool:
     p = Path(py_file).resolve()
     return any(p.parent == folder for folder in COMPILED_SOURCES)
+
+
+_LOCATORS = ("UserProvidedCacheLocator", "InTreeCacheLocator", "UserWideCacheLocator")
+
+
+def cache_internals_missing(caching) -> str:
+    """What of numba's cache machinery the stamped locators need is missing in this numba (empty
+    when all is there). numba has no public way to tell its cache that a core depends on more
+    files than its own, so the stamp subclasses three locator classes of ``numba.core.caching``
+    and puts them first in ``CacheImpl._locator_classes``, both private; ``pyproject.toml`` pins
+    numba to the releases checked (docs/design.md §17), and a test fails on one that moved them."""
+    missing = [name for name in _LOCATORS if not isinstance(getattr(caching, name, None), type)]
+    missing += [f"{name}.{meth}" for name in _LOCATORS if name not in missing
+                for meth in ("from_function", "get_source_stamp") if not callable(getattr(getattr(caching, name), meth, None))]
+    if not isinstance(getattr(getattr(caching, "CacheImpl", None), "_locator_classes", None), list):
+        missing.append("CacheImpl._locator_classes")
+    return ", ".join(missing)
 
 
 class _Numba:
@@ -109,16 +126,23 @@ class _Numba:
                     return None
                 return super().from_function(py_func, py_file)
 
-        class UserProvided(Stamped, caching.UserProvidedCacheLocator):
-            """``NUMBA_CACHE_DIR``, when set."""
+        missing = cache_internals_missing(caching)
+        if missing:
+            import numba
 
-        class InTree(Stamped, caching.InTreeCacheLocator):
-            """Next to the sources (``__pycache__``), where writable."""
+            _LOG.warning("numba %s has moved %s: the cores are cached by numba's own rule (an edited "
+                         "source file recompiles only the cores defined in it)", numba.__version__, missing)
+        else:
+            class UserProvided(Stamped, caching.UserProvidedCacheLocator):
+                """``NUMBA_CACHE_DIR``, when set."""
 
-        class UserWide(Stamped, caching.UserWideCacheLocator):
-            """The user's cache folder, where the package's own folder is read-only."""
+            class InTree(Stamped, caching.InTreeCacheLocator):
+                """Next to the sources (``__pycache__``), where writable."""
 
-        caching.CacheImpl._locator_classes[0:0] = [UserProvided, InTree, UserWide]
+            class UserWide(Stamped, caching.UserWideCacheLocator):
+                """The user's cache folder, where the package's own folder is read-only."""
+
+            caching.CacheImpl._locator_classes[0:0] = [UserProvided, InTree, UserWide]
         self._register = register_jitable
         self.njit = njit
 

@@ -47,6 +47,7 @@ import numpy as np
 
 from fxt_offboard.base.config import ConfigError, check_keys, field, from_table, load_toml
 from fxt_offboard.control.controllers import CONTROLLERS
+from fxt_offboard.mission.loader import missions_dir
 
 __all__ = ["Campaign", "GridAxis", "SampleAxis", "RunSpec", "load_campaign", "expand", "campaigns_dir",
            "DISTRIBUTIONS"]
@@ -144,8 +145,8 @@ class RunSpec:
 
 
 def campaigns_dir() -> Path:
-    """The folder of the campaigns shipped with the repository (``<repo>/missions/campaigns``)."""
-    return Path(__file__).resolve().parents[2] / "missions" / "campaigns"
+    """The folder of the bundled campaigns (``fxt_offboard/missions/campaigns``)."""
+    return missions_dir() / "campaigns"
 
 
 def _resolve(ref: str, base: Path) -> str:

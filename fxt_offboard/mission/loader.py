@@ -58,12 +58,13 @@ _TOP_KEYS = frozenset({"mission", "initial", "reference", "scenario", "metrics"}
 
 
 def missions_dir() -> Path:
-    """The folder of the missions shipped with the repository (``<repo>/missions``)."""
-    return Path(__file__).resolve().parents[2] / "missions"
+    """The folder of the missions installed with the package (``fxt_offboard/missions``; a checkout's
+    ``missions/`` links to it)."""
+    return Path(__file__).resolve().parents[1] / "missions"
 
 
 def bundled_missions() -> list[str]:
-    """Names of the shipped missions (empty when the repository's missions folder is absent)."""
+    """Names of the bundled missions."""
     d = missions_dir()
     return sorted(p.stem for p in d.glob("*.toml")) if d.is_dir() else []
 

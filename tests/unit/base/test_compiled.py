@@ -90,3 +90,38 @@ def test_processes_starting_on_an_empty_cache_compile_a_core_once(tmp_path):
     counts = sorted(tuple(map(int, p.communicate(timeout=100)[0].split())) for p in procs)
     assert counts == [(0, 1), (1, 0)], counts
     assert K.truth.lock_path().name.endswith("sitl.plant.kernels.truth_impl.lock")
+
+
+def test_numba_still_has_the_cache_internals_the_stamp_relies_on():
+    # Given the numba installed (pyproject.toml pins the releases checked)
+    import re
+    import tomllib
+
+    import numba
+    from numba.core import caching
+
+    from fxt_offboard.base.compiled import cache_internals_missing
+
+    pyproject = Path(__file__).resolve().parents[3] / "pyproject.toml"
+    deps = tomllib.loads(pyproject.read_text())["project"]["dependencies"]
+    pin = next(d for d in deps if d.startswith("numba"))
+    low, high = re.fullmatch(r"numba>=([\d.]+),<([\d.]+)", pin).groups()
+    version = tuple(int(p) for p in numba.__version__.split(".")[:2])
+    # Then it is one of them and its private cache locators are where compiled.py patches them
+    assert tuple(int(p) for p in low.split(".")) <= version < tuple(int(p) for p in high.split(".")), pin
+    assert cache_internals_missing(caching) == "", (
+        f"numba {numba.__version__} moved its cache internals; fxt_offboard/base/compiled.py needs a new way")
+
+
+def test_a_numba_without_those_internals_is_named():
+    # Given a caching module that lacks what the stamp needs
+    import types
+
+    from fxt_offboard.base.compiled import cache_internals_missing
+
+    bare = types.SimpleNamespace(InTreeCacheLocator=type("InTree", (), {}))
+    # Then every missing piece is named
+    missing = cache_internals_missing(bare)
+    for name in ("UserProvidedCacheLocator", "UserWideCacheLocator", "InTreeCacheLocator.from_function",
+                 "CacheImpl._locator_classes"):
+        assert name in missing
