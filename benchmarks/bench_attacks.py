@@ -127,7 +127,7 @@ def main() -> None:
     p_off, p_gcs, p_off_peer, p_gcs_peer = free_udp_ports(4)
     eps = [("offboard", UdpEndpoint(("127.0.0.1", p_off), ("127.0.0.1", p_off_peer))),
            ("gcs", UdpEndpoint(("127.0.0.1", p_gcs), ("127.0.0.1", p_gcs_peer)))]
-    srv = SitlServer(mission, eps, lockstep=False, signing_key=KEY if args.signed else None)
+    srv = SitlServer(mission.vehicle, eps, lockstep=False, signing_key=KEY if args.signed else None)
     alive = threading.Event()
     if not args.from_partner:  # the partners: this process's sockets, heard at 10 Hz as a live link is
         threading.Thread(target=_partners, args=([(p_off, p_off_peer), (p_gcs, p_gcs_peer)], alive),

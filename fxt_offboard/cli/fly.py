@@ -12,8 +12,8 @@ from pathlib import Path
 from fxt_offboard.analysis.metrics import period_jitter
 from fxt_offboard.analysis.study import score_tlog
 from fxt_offboard.base.config import ConfigError
-from fxt_offboard.cli.common import (Progress, UserError, add_command, add_table_option, controllers, default_tlog,
-                                     load_mission_arg, output_file, signing_key)
+from fxt_offboard.cli.common import (Progress, UserError, add_command, add_table_option, check_lockstep_rates,
+                                     controllers, default_tlog, load_mission_arg, output_file, signing_key)
 from fxt_offboard.control.gains import load_profile
 from fxt_offboard.mavlink.ports import udp_port_holder
 from fxt_offboard.mavlink.transport import endpoint_from_url
@@ -105,6 +105,7 @@ def _print_outcome(out, mission, tlog: Path | None) -> None:
 
 def run(args: argparse.Namespace) -> int:
     mission = load_mission_arg(args)
+    check_lockstep_rates(mission, not args.realtime)
     profile = load_profile(args.profile)
     name = controllers(args.controller)
     if len(name) != 1:

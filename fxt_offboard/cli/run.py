@@ -15,8 +15,8 @@ from pathlib import Path
 from fxt_offboard.analysis.results import Results
 from fxt_offboard.analysis.study import score_tlog
 from fxt_offboard.base.config import ConfigError
-from fxt_offboard.cli.common import (UserError, add_command, command_line, controllers, default_tlog, load_mission_arg,
-                                     output_file, signing_key)
+from fxt_offboard.cli.common import (UserError, add_command, check_lockstep_rates, command_line, controllers,
+                                     default_tlog, load_mission_arg, output_file, signing_key)
 from fxt_offboard.cli.fly import add_flight_options
 from fxt_offboard.mavlink.linkfault import FaultRelay, LinkFaults
 from fxt_offboard.mavlink.transport import free_udp_ports
@@ -66,6 +66,7 @@ def _tlog_path(args: argparse.Namespace, mission_name: str, names: list[str], na
 
 def run(args: argparse.Namespace) -> int:
     mission = load_mission_arg(args)
+    check_lockstep_rates(mission, not args.realtime)
     names = controllers(args.controller)
     signing_key(args)  # a bad key file fails here, before two processes start
     if args.px4_only and args.output != "rates":

@@ -22,12 +22,14 @@ LOG_DIR = RUNS_DIR / "logs"
 
 def add_parser(sub) -> None:
     s = add_command(sub, "sitl", "serve the bundled SITL autopilot on MAVLink/UDP",
-                    "Serve the bundled PX4-like autopilot (the mission's plant, scenario and initial state) on "
+                    "Serve the bundled PX4-like autopilot (the vehicle the mission names: its airframe, scenario, "
+                    "sensors, initial state and the autopilot's loop rate) on "
                     "MAVLink/UDP for fxt fly, a ground station or any MAVLink client; one line per event. "
                     "It keeps serving after a flight (for the next one) until Ctrl-C.",
                     "fxt sitl paper_steps          # then, in another terminal: fxt fly paper_steps")
     s.add_argument("mission", nargs="?", default="px4_sitl",
-                   help="mission TOML file or a bundled name (its scenario, airframe, rates and initial state); "
+                   help="mission TOML file or a bundled name (the vehicle it flies: airframe, scenario, sensors, "
+                        "initial state, plant rate and autopilot_rate_hz); "
                         "default px4_sitl: the PX4-like quadrotor on the ground at home")
     g = s.add_mutually_exclusive_group()
     g.add_argument("--lockstep", dest="lockstep", action="store_true", default=True,
@@ -152,7 +154,7 @@ def run(args: argparse.Namespace) -> int:
               + ("" if args.no_gcs else f", GCS {args.bind}:{args.gcs_port} -> {args.gcs_remote_port}")
               + ("" if store is None else f"; flight logs in {store.root}")
               + f"; waiting for a client ({STOP_HINT})", flush=True)
-    srv = serve_udp(mission, args.lockstep, args.speed, args.bind, args.port, args.remote_port,
+    srv = serve_udp(mission.vehicle, args.lockstep, args.speed, args.bind, args.port, args.remote_port,
                     None if args.no_gcs else args.gcs_port, None if args.no_gcs else args.gcs_remote_port,
                     args.duration, stop_or_watch, ready=events.attach if events is not None else None,
                     signing_key=key, allow_sysids=tuple(args.allow_sysid or ()), log_store=store,

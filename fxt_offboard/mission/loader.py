@@ -14,6 +14,7 @@ from fxt_offboard.base.airframe import Airframe, bundled_airframes, load_airfram
 from fxt_offboard.base.config import ConfigError, check_keys, field, from_table, load_toml
 from fxt_offboard.mission.disturbance_specs import DISTURBANCE_KINDS, DisturbanceSpec
 from fxt_offboard.mission.mission import InitialState, MetricWindows, Mission, RefStep, Scenario, Sensors
+from sitl.plant.vehicle_config import DEFAULT_LOOP_RATE_HZ
 
 __all__ = ["load_mission", "bundled_missions", "missions_dir"]
 
@@ -51,6 +52,8 @@ class _MissionHeader:
     control_rate_hz: float = field(unit="Hz", gt=0.0, max=_RATE_LIM)
     airframe: str = field(doc="bundled airframe name or .toml path relative to the mission file")
     description: str = field("", doc="free text")
+    autopilot_rate_hz: float = field(DEFAULT_LOOP_RATE_HZ, unit="Hz", gt=0.0, max=_RATE_LIM,
+                                     doc="the SITL autopilot's own loop rate")
 
 
 
@@ -181,4 +184,5 @@ def load_mission(path: str | Path) -> Mission:
         scenario=scenario,
         metrics=metrics,
         description=header.description,
+        autopilot_rate_hz=header.autopilot_rate_hz,
     )

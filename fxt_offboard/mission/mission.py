@@ -8,7 +8,8 @@ Frames and units are the paper's (docs/design.md §1): inertial x, y, z with z *
 y left, z up (FLU), SI throughout; angles are in degrees only where the key name ends in ``_deg``
 (``_deg_s`` for rates). Layout::
 
-    [mission]            name, description (optional), duration, plant_rate_hz, control_rate_hz, airframe
+    [mission]            name, description (optional), duration, plant_rate_hz, control_rate_hz, airframe,
+                         autopilot_rate_hz (optional: the SITL's own loop rate, 250 Hz)
     [initial]            pos_enu, vel_enu, euler_deg, omega_flu, rotor_omega (all but pos_enu optional)
     [[reference.step]]   t, pos_enu, yaw_deg, vel_enu (optional), yaw_rate_deg_s (optional)
     [scenario]           inertia_scale, mass_scale, motor_lag
@@ -34,8 +35,9 @@ from fxt_offboard.base.airframe import Airframe
 from fxt_offboard.base.config import ConfigError, check_fields, field
 from fxt_offboard.mission.disturbance_specs import DisturbanceSpec
 from sitl.plant.disturbances import Composite, Disturbance
+from sitl.plant.vehicle_config import DEFAULT_LOOP_RATE_HZ, InitialState, Sensors, VehicleConfig
 
-__all__ = ["Mission", "InitialState", "RefStep", "Scenario", "MetricWindows", "Reference"]
+__all__ = ["Mission", "InitialState", "RefStep", "Scenario", "Sensors", "MetricWindows", "Reference"]
 
 Vec3 = tuple[float, float, float]
 Reference = tuple[Vec3, Vec3, float, float]
@@ -49,23 +51,6 @@ _ZERO3: Vec3 = (0.0, 0.0, 0.0)
 
 # --------------------------------------------------------------------------------------------- parts
 @dataclass(frozen=True)
-class InitialState:
-    """State at t = 0. ``rotor_omega = None`` starts the rotors at the airframe's hover speed."""
-
-    pos_enu: Vec3 = field(unit="m", min=-_POS_LIM, max=_POS_LIM)
-    vel_enu: Vec3 = field(_ZERO3, unit="m/s", min=-_VEL_LIM, max=_VEL_LIM)
-    euler_deg: Vec3 = field(_ZERO3, unit="deg, roll pitch yaw (ZYX)", min=-180.0, max=180.0)
-    omega_flu: Vec3 = field(_ZERO3, unit="rad/s, body p q r", min=-1e3, max=1e3)
-    rotor_omega: tuple[float, float, float, float] | None = field(None, unit="rad/s", min=0.0, max=1e5)
-
-    @property
-    def euler_rad(self) -> Vec3:
-        """Initial roll, pitch, yaw [rad]."""
-        r, p, y = self.euler_deg
-        return (math.radians(r), math.radians(p), math.radians(y))
-
-
-@dataclass(frozen=True)
 class RefStep:
     """A reference held from ``t`` until the next step (docs/design.md §12: piecewise constant)."""
 
@@ -77,33 +62,6 @@ class RefStep:
 
 
 # --------------------------------------------------------------------------------------------- scenario, metrics
-@dataclass(frozen=True)
-class Sensors:
-    """What the controller measures (docs/design.md §2.4): Gaussian noise on position, velocity,
-    attitude and body rates (one standard deviation per quantity, every axis alike, from a seeded
-    stream) and a measurement delay (rounded to whole control periods). All off by default."""
-
-    pos_noise_m: float = field(0.0, unit="m", min=0.0, max=10.0)
-    vel_noise_m_s: float = field(0.0, unit="m/s", min=0.0, max=10.0)
-    att_noise_deg: float = field(0.0, unit="deg", min=0.0, max=30.0)
-    rate_noise_rad_s: float = field(0.0, unit="rad/s", min=0.0, max=10.0)
-    delay_s: float = field(0.0, unit="s", min=0.0, max=1.0)
-    seed: int = field(0, doc="seed of the noise stream", min=0, max=2 ** 63 - 1)
-
-    def __post_init__(self) -> None:
-        check_fields(self)
-
-    @property
-    def noisy(self) -> bool:
-        return any(s > 0.0 for s in (self.pos_noise_m, self.vel_noise_m_s, self.att_noise_deg, self.rate_noise_rad_s))
-
-    def std(self) -> tuple[float, ...]:
-        """Standard deviations of the 12 measured values: pos_enu[3] [m], vel_enu[3] [m/s], roll,
-        pitch, yaw [rad], omega_flu[3] [rad/s]."""
-        a = math.radians(self.att_noise_deg)
-        return (self.pos_noise_m,) * 3 + (self.vel_noise_m_s,) * 3 + (a,) * 3 + (self.rate_noise_rad_s,) * 3
-
-
 @dataclass(frozen=True)
 class Scenario:
     """Plant-side test conditions: J = inertia_scale * J0 and m = mass_scale * m0 (docs/design.md §2.1;
@@ -164,6 +122,7 @@ class Mission:
     scenario: Scenario = Scenario()
     metrics: MetricWindows = MetricWindows()
     description: str = ""
+    autopilot_rate_hz: float = DEFAULT_LOOP_RATE_HZ
     _times: tuple[float, ...] = dataclasses.field(init=False, repr=False, compare=False)
     _refs: tuple[Reference, ...] = dataclasses.field(init=False, repr=False, compare=False)
 
@@ -208,6 +167,18 @@ class Mission:
         rows = np.array([(*p, *v, yaw, rate) for p, v, yaw, rate in self._refs], dtype=float).reshape(-1, 8)
         return np.array(self._times, dtype=float), rows
 
+    @property
+    def vehicle(self) -> VehicleConfig:
+        """The vehicle this mission flies: its airframe, initial state, scenario, sensors, plant rate
+        and the SITL autopilot's own loop rate (``autopilot_rate_hz``); what the SITL is configured
+        by, apart from the references, control rate and metric windows that only the offboard and
+        the metrics read."""
+        sc = self.scenario
+        return VehicleConfig(name=self.name, airframe=self.airframe, initial=self.initial,
+                             plant_rate_hz=self.plant_rate_hz, loop_rate_hz=self.autopilot_rate_hz,
+                             inertia_scale=sc.inertia_scale, mass_scale=sc.mass_scale, motor_lag=sc.motor_lag,
+                             disturbance=self.build_disturbance(), sensors=sc.sensors)
+
     def build_disturbance(self) -> Disturbance:
         """Sum of all scenario disturbances for this airframe (``Composite([])`` when there are none)."""
         return Composite([spec.build(self.airframe) for spec in self.scenario.disturbances])
@@ -222,28 +193,30 @@ class Mission:
             raise self._fail("mission.name", "a non-empty string", self.name)
         if not (math.isfinite(self.duration) and self.duration > 0.0):
             raise self._fail("mission.duration", "a finite number > 0 [s]", self.duration)
-        for key in ("plant_rate_hz", "control_rate_hz"):
+        for key in ("plant_rate_hz", "control_rate_hz", "autopilot_rate_hz"):
             rate = getattr(self, key)
             if not (math.isfinite(rate) and rate > 0.0):
                 raise self._fail(f"mission.{key}", "a finite number > 0 [Hz]", rate)
-        ratio = self.plant_rate_hz / self.control_rate_hz
-        if not ratio <= 1e6:  # (a tiny control rate: also infinite or NaN)
-            raise self._fail("mission.control_rate_hz", "at most 1e6 plant steps per control tick",
-                             self.control_rate_hz)
-        if ratio < 1.0 - 1e-9:
-            raise self._fail(
-                "mission.control_rate_hz", f"<= plant_rate_hz ({self.plant_rate_hz} Hz)", self.control_rate_hz
-            )
-        if abs(ratio - round(ratio)) > 1e-9 * ratio:
-            raise self._fail(
-                "mission.control_rate_hz",
-                f"a divisor of plant_rate_hz ({self.plant_rate_hz} Hz): an integer number of plant steps per tick",
-                self.control_rate_hz,
-            )
+        for key in ("control_rate_hz", "autopilot_rate_hz"):
+            self._validate_tick_rate(key, getattr(self, key))
         self._validate_initial()
         self._validate_steps()
         self._validate_scenario()
         self._validate_metrics()
+
+    def _validate_tick_rate(self, key: str, rate: float) -> None:
+        """A loop rate that divides the plant rate (a whole number of plant steps per tick)."""
+        ratio = self.plant_rate_hz / rate
+        if not ratio <= 1e6:  # (a tiny rate: also infinite or NaN)
+            raise self._fail(f"mission.{key}", "at most 1e6 plant steps per tick", rate)
+        if ratio < 1.0 - 1e-9:
+            raise self._fail(f"mission.{key}", f"<= plant_rate_hz ({self.plant_rate_hz} Hz)", rate)
+        if abs(ratio - round(ratio)) > 1e-9 * ratio:
+            raise self._fail(
+                f"mission.{key}",
+                f"a divisor of plant_rate_hz ({self.plant_rate_hz} Hz): an integer number of plant steps per tick",
+                rate,
+            )
 
     def _validate_initial(self) -> None:
         roll, pitch, _ = self.initial.euler_deg

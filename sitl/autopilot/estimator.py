@@ -1,6 +1,6 @@
 """What the bundled autopilot streams as its state estimate (docs/design.md §2.4): the plant state
-``delay`` control periods ago, plus the mission's measurement noise of the tick, the same noise the
-in-process simulator adds at the same tick (:class:`fxt_offboard.mission.scenario.SensorNoise`).
+``delay`` loop periods ago, plus the vehicle's measurement noise of the tick, the same noise the
+in-process simulator adds at the same tick (:class:`sitl.plant.vehicle_config.SensorNoise`).
 Without noise and delay it is the plant state itself, bit for bit.
 
 The autopilot's own loops (position cascade, navigator, land detector) fly on the true state, as
@@ -13,8 +13,7 @@ from collections import deque
 from collections.abc import Sequence
 
 from fxt_offboard.base.rotations import euler_zyx_from_quat, quat_from_euler_zyx
-from fxt_offboard.mission.mission import Sensors
-from fxt_offboard.mission.scenario import SensorNoise
+from sitl.plant.vehicle_config import SensorNoise, Sensors
 
 __all__ = ["Estimator"]
 
@@ -22,11 +21,11 @@ V3 = tuple[float, float, float]
 
 
 class Estimator:
-    """One tick's estimate: :meth:`update` after every control period with the plant state."""
+    """One tick's estimate: :meth:`update` after every loop period with the plant state."""
 
-    def __init__(self, sensors: Sensors, control_dt: float, initial_state: Sequence[float]):
+    def __init__(self, sensors: Sensors, loop_dt: float, initial_state: Sequence[float]):
         self.sensors = sensors
-        self.delay = int(round(sensors.delay_s / control_dt))
+        self.delay = sensors.delay_ticks(loop_dt)
         self.initial_state = list(initial_state)
         self.reset()
 

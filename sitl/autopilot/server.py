@@ -3,8 +3,8 @@
 Two ways to pace simulated time (docs/mavlink.md, "Lockstep"); the clock itself is passed in
 (:mod:`fxt_offboard.base.clock`: wall time, or a fake one in tests):
 
-* **real time** at a real-time rate (like ``PX4_SIM_SPEED_FACTOR``; 1 = real time): one control
-  tick per ``control_dt / rate`` of clock time, whatever the clients do;
+* **real time** at a real-time rate (like ``PX4_SIM_SPEED_FACTOR``; 1 = real time): one loop
+  tick per ``loop_dt / rate`` of clock time, whatever the clients do;
 * **lockstep**: simulated time advances only when the offboard has answered the current tick.
   Each tick the autopilot sends ODOMETRY with ``time_usec`` = the tick's simulated time; a setpoint
   that echoes it (SET_ACTUATOR_CONTROL_TARGET.time_usec, or SET_ATTITUDE_TARGET.time_boot_ms in ms)
@@ -24,8 +24,6 @@ from dataclasses import dataclass
 
 from fxt_offboard.base.clock import Clock, RealTimePacer, SimClock, WallClock
 from fxt_offboard.mavlink.transport import UdpEndpoint, spin_readable, wait_readable
-from fxt_offboard.mission import Mission
-from fxt_offboard.mission.scenario import build_plant, initial_plant_state
 from sitl.autopilot.autopilot import Autopilot, Link
 from sitl.autopilot.log_store import LogStore
 from sitl.autopilot.parameters import ParamStore
@@ -33,6 +31,7 @@ from sitl.autopilot.position_control import AttitudeController, AttitudeGains, P
 from fxt_offboard.control.rate_control import RateController, default_rate_gains, torque_authority
 from sitl.autopilot.estimator import Estimator
 from sitl.autopilot.vehicle import Vehicle
+from sitl.plant.vehicle_config import VehicleConfig
 
 __all__ = ["SitlServer", "TickStats", "build_vehicle", "serve_udp"]
 
@@ -46,18 +45,18 @@ BAD_INPUT_REPORT_S = 5.0  # at most one warning about refused input per this muc
 MAX_LAG_S = 0.1
 
 
-def build_vehicle(mission: Mission) -> Vehicle:
-    """The mission's plant with the autopilot's inner stack and PX4's default gains (the autopilot
+def build_vehicle(config: VehicleConfig) -> Vehicle:
+    """The configured plant with the autopilot's inner stack and PX4's default gains (the autopilot
     replaces them with its parameters' when it takes the vehicle)."""
-    plant = build_plant(mission)
-    af = mission.airframe
-    x0 = initial_plant_state(mission, plant)
+    plant = config.build_plant()
+    af = config.airframe
+    x0 = config.initial_state(plant)
     rate = RateController(default_rate_gains(), torque_authority(af.arm_length, af.thrust_coeff, af.drag_coeff,
                                                                  af.omega_max))
     att_g = AttitudeGains()
     pos = PositionController(PositionGains(), att_g, af.mass, af.gravity, af.thrust_max)
-    return Vehicle(plant, x0, rate, pos, AttitudeController(att_g), mission.plant_dt,
-                   estimator=Estimator(mission.scenario.sensors, mission.control_dt, x0))
+    return Vehicle(plant, x0, rate, pos, AttitudeController(att_g), config.plant_dt,
+                   estimator=Estimator(config.sensors, config.loop_dt, x0))
 
 
 @dataclass
@@ -71,7 +70,8 @@ class TickStats:
 
 
 class SitlServer:
-    """Runs the autopilot on its links. ``endpoints``: (name, transport) pairs (UdpEndpoint/MemoryPipe).
+    """Runs the autopilot of the vehicle ``config`` on its links, one tick per loop period of the
+    vehicle (``config.loop_rate_hz``). ``endpoints``: (name, transport) pairs (UdpEndpoint/MemoryPipe).
 
     ``clock`` (default :class:`WallClock`) is the only source of real time; simulated time is a
     :class:`SimClock` of control ticks; ``realtime_rate`` paces it in real-time mode (and after a
@@ -79,20 +79,20 @@ class SitlServer:
     ``px4_only``: the autopilot's real-PX4 face (:class:`~sitl.autopilot.autopilot.Autopilot`).
     """
 
-    def __init__(self, mission: Mission, endpoints: Sequence[tuple[str, object]], lockstep: bool = True,
+    def __init__(self, config: VehicleConfig, endpoints: Sequence[tuple[str, object]], lockstep: bool = True,
                  realtime_rate: float = 1.0, clock: Clock | None = None, params: ParamStore | None = None,
                  signing_key: bytes | None = None, allow_sysids: Sequence[int] = (), spin: bool = False,
                  log_store: LogStore | None = None, px4_only: bool = False):
         if not (realtime_rate > 0 and math.isfinite(realtime_rate)):
             raise ValueError("the real-time rate must be > 0")
-        self.mission = mission
-        self.vehicle = build_vehicle(mission)
+        self.config = config
+        self.vehicle = build_vehicle(config)
         self.lockstep = lockstep
         self.clock = clock if clock is not None else WallClock()
-        self.sim_clock = SimClock(mission.control_dt)
+        self.sim_clock = SimClock(config.loop_dt)
         self.pacer = RealTimePacer(self.clock, realtime_rate)
-        self.ap = Autopilot(self.vehicle, mission.control_dt, params, lockstep=lockstep, signing_key=signing_key,
-                            allowed_sysids=allow_sysids, log_store=log_store, mission_name=mission.name,
+        self.ap = Autopilot(self.vehicle, config.loop_dt, params, lockstep=lockstep, signing_key=signing_key,
+                            allowed_sysids=allow_sysids, log_store=log_store, mission_name=config.name,
                             px4_only=px4_only)
         self.ap.params.set_internal("SIM_SPEED", realtime_rate)
         self.endpoints = [e for _, e in endpoints]
@@ -113,7 +113,7 @@ class SitlServer:
 
     @property
     def sim_time(self) -> float:
-        """Simulated seconds since boot (whole control ticks)."""
+        """Simulated seconds since boot (whole loop ticks)."""
         return self.sim_clock.now()
 
     def stop(self) -> None:
@@ -164,7 +164,7 @@ class SitlServer:
     def _tick(self) -> None:
         ap = self.ap
         t = self.sim_time
-        self.vehicle.step(t, ap.command(t), self.mission.control_dt)
+        self.vehicle.step(t, ap.command(t), self.config.loop_dt)
         self.sim_clock.advance()
         self.stats.ticks += 1
         now = self.sim_time
@@ -244,7 +244,7 @@ class SitlServer:
     def _paced_step(self) -> None:
         """Real time (or a lockstep server whose peer went silent): read input until the next tick is
         due, then step; back to lockstep as soon as the peer answers the current tick again."""
-        due = self.sim_time + self.mission.control_dt
+        due = self.sim_time + self.config.loop_dt
         deadline = self.pacer.deadline(due)
         until = deadline if math.isfinite(deadline) else None
         while not self._stop:
@@ -269,7 +269,7 @@ class SitlServer:
         self.stats.stalls += 1
         self.stats.lost_wall_s += late_s
         log.warning("real-time loop %.3f s behind its clock (stalled): that time is dropped, not replayed", late_s)
-        self.pacer.anchor(self.sim_time + self.mission.control_dt)
+        self.pacer.anchor(self.sim_time + self.config.loop_dt)
 
     def _wait(self, timeout: float) -> None:
         if self.clock.real and any(hasattr(e, "sock") for e in self.endpoints):
@@ -283,7 +283,7 @@ class SitlServer:
             e.close()
 
 
-def serve_udp(mission: Mission, lockstep: bool, realtime_rate: float, bind: str, port: int, remote_port: int,
+def serve_udp(config: VehicleConfig, lockstep: bool, realtime_rate: float, bind: str, port: int, remote_port: int,
               gcs_port: int | None = None, gcs_remote_port: int | None = None, max_sim_time: float | None = None,
               stop_flag: Callable[[], bool] | None = None, ready: Callable[[SitlServer], None] | None = None,
               signing_key: bytes | None = None, allow_sysids: Sequence[int] = (),
@@ -294,7 +294,7 @@ def serve_udp(mission: Mission, lockstep: bool, realtime_rate: float, bind: str,
     eps = [("offboard", UdpEndpoint((bind, port), (bind, remote_port)))]
     if gcs_port is not None and gcs_remote_port is not None:
         eps.append(("gcs", UdpEndpoint((bind, gcs_port), (bind, gcs_remote_port))))
-    srv = SitlServer(mission, eps, lockstep=lockstep, realtime_rate=realtime_rate, spin=True,
+    srv = SitlServer(config, eps, lockstep=lockstep, realtime_rate=realtime_rate, spin=True,
                      signing_key=signing_key, allow_sysids=allow_sysids, log_store=log_store,
                      px4_only=px4_only)
     if ready is not None:

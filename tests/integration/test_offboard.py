@@ -53,7 +53,7 @@ def _fly(tlog: Path, output: str, via_runner: bool = False) -> Flown:
     """One lockstep flight of step_z: SITL thread + offboard in this thread; the SITL is stopped after."""
     p_sitl, p_off = free_udp_ports(2)
     url = f"udpin:127.0.0.1:{p_off}"
-    srv = SitlServer(STEP_Z, [("offboard", UdpEndpoint(("127.0.0.1", p_sitl), ("127.0.0.1", p_off)))], lockstep=True)
+    srv = SitlServer(STEP_Z.vehicle, [("offboard", UdpEndpoint(("127.0.0.1", p_sitl), ("127.0.0.1", p_off)))], lockstep=True)
     th = threading.Thread(target=srv.run, daemon=True, name="sitl")
     opts = FlyOptions(output=output)
     t0 = time.perf_counter()
@@ -179,7 +179,7 @@ def _stepped_flight(eager: bool, ticks: int = 400) -> tuple[list, list, list]:
     Returns the ODOMETRY states seen, the final plant state, and the simulated time of arming."""
     sitl_end, off_end = MemoryPipe(), _SteppedPipe(eager)
     sitl_end.other, off_end.other = off_end, sitl_end
-    srv = SitlServer(STEP_Z, [("offboard", sitl_end)], lockstep=True)
+    srv = SitlServer(STEP_Z.vehicle, [("offboard", sitl_end)], lockstep=True)
     off_end.srv = srv
     client = OffboardClient(off_end)
     flight = OffboardFlight(STEP_Z, make_controller("afxtdobc", STEP_Z.airframe, PROFILE), client, FlyOptions())
@@ -307,7 +307,7 @@ def test_flying_with_no_autopilot_raises_after_the_connect_timeout(tmp_path):
 def test_flying_with_a_lockstep_sitl_that_stops_answering_raises_link_lost(tmp_path):
     # Given a lockstep SITL that is stopped shortly after the flight started
     p_sitl, p_off = free_udp_ports(2)
-    srv = SitlServer(STEP_Z, [("offboard", UdpEndpoint(("127.0.0.1", p_sitl), ("127.0.0.1", p_off)))], lockstep=True)
+    srv = SitlServer(STEP_Z.vehicle, [("offboard", UdpEndpoint(("127.0.0.1", p_sitl), ("127.0.0.1", p_off)))], lockstep=True)
     srv_sim_limit = 0.2  # s of simulated time, then run() returns (the SITL "dies")
     ep = endpoint_from_url(f"udpin:127.0.0.1:{p_off}")
     th = threading.Thread(target=srv.run, kwargs={"max_sim_time": srv_sim_limit}, daemon=True)

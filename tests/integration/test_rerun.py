@@ -37,7 +37,7 @@ FXT_TICKS = 2500  # 10 s mission at 250 Hz: one FXT array per mission tick
 def _fly(output: str, tlog: Path) -> None:
     mission = load_mission(MISSION)
     p1, p2 = free_udp_ports(2)
-    srv = SitlServer(mission, [("offboard", UdpEndpoint(("127.0.0.1", p1), ("127.0.0.1", p2)))], lockstep=True)
+    srv = SitlServer(mission.vehicle, [("offboard", UdpEndpoint(("127.0.0.1", p1), ("127.0.0.1", p2)))], lockstep=True)
     stop = threading.Event()
     th = threading.Thread(target=srv.run, kwargs={"until": stop.is_set}, name=f"sitl-{output}", daemon=True)
     th.start()

@@ -44,7 +44,7 @@ class Served:
         # the client listens first, so the server's very first datagrams (boot heartbeat) arrive
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{p_client}", source_system=255)
         self.ep = UdpEndpoint(("127.0.0.1", p_sitl), ("127.0.0.1", p_client))
-        self.srv = SitlServer(HOVER, [("offboard", self.ep)], lockstep=lockstep, realtime_rate=speed,
+        self.srv = SitlServer(HOVER.vehicle, [("offboard", self.ep)], lockstep=lockstep, realtime_rate=speed,
                               params=ParamStore(params) if params else None)
         self.errors: list[BaseException] = []
         self.thread = None

@@ -47,7 +47,7 @@ class Rig:
         self.p_sitl, self.p_off, self.p_gcs, self.p_gcs_remote = free_udp_ports(4)
         eps = [("offboard", UdpEndpoint(("127.0.0.1", self.p_sitl), ("127.0.0.1", self.p_off))),
                ("gcs", UdpEndpoint(("127.0.0.1", self.p_gcs), ("127.0.0.1", self.p_gcs_remote)))]
-        self.srv = SitlServer(mission, eps, lockstep=True)
+        self.srv = SitlServer(mission.vehicle, eps, lockstep=True)
         self.gcs = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.gcs.bind(("127.0.0.1", self.p_gcs_remote))
         self.gcs_enc = M.MAVLink(None, 255, 190)
@@ -218,7 +218,7 @@ def test_a_stalled_realtime_sitl_drops_the_lost_time_instead_of_replaying_it():
     # Given a real-time SITL on a fake clock
     clock = FakeClock()
     a, b = MemoryPipe.pair()
-    srv = SitlServer(HOVER, [("offboard", a)], lockstep=False, clock=clock)
+    srv = SitlServer(HOVER.vehicle, [("offboard", a)], lockstep=False, clock=clock)
     stalled: list[int] = []
 
     def stall_once() -> bool:  # (called between ticks)
@@ -240,7 +240,7 @@ def test_the_realtime_sitl_ticks_on_time_behind_a_slow_receive_queue():
     # signed frames through pymavlink's parser), and 600 datagrams waiting on its link
     clock = FakeClock()
     a, b = MemoryPipe.pair()
-    srv = SitlServer(HOVER, [("gcs", a)], lockstep=False, clock=clock)
+    srv = SitlServer(HOVER.vehicle, [("gcs", a)], lockstep=False, clock=clock)
     handled = []
     receive = srv.ap.receive
 
@@ -332,7 +332,7 @@ def test_a_full_disk_does_not_end_the_flight():
 ])
 def test_out_of_range_safety_parameters_are_refused_and_the_value_kept(name, value, kept):
     # Given an autopilot and a GCS
-    ap = Autopilot(build_vehicle(HOVER), HOVER.control_dt)
+    ap = Autopilot(build_vehicle(HOVER.vehicle), HOVER.control_dt)
     a, b = MemoryPipe.pair()
     link = ap.add_link("gcs", a.send)
     enc = M.MAVLink(None, 255, 190)

@@ -214,7 +214,7 @@ def test_request_budget_refills_per_source_and_forgets_the_oldest_source():
 
 def test_a_request_flood_is_answered_within_budget_and_the_companion_still_obeyed():
     # Given an autopilot on in-memory links
-    ap = Autopilot(build_vehicle(HOVER), HOVER.control_dt)
+    ap = Autopilot(build_vehicle(HOVER.vehicle), HOVER.control_dt)
     mine, theirs = MemoryPipe.pair()
     link = ap.add_link("gcs", mine.send)
     enc = M.MAVLink(None, 255, 190)

@@ -142,7 +142,7 @@ def good_tlog(tmp_path_factory) -> Path:
                            "window = [0.0, 10.0]", "window = [0.0, 2.0]"))
     mission = load_mission(mpath)
     p_sitl, p_off = free_udp_ports(2)
-    srv = SitlServer(mission, [("offboard", UdpEndpoint(("127.0.0.1", p_sitl), ("127.0.0.1", p_off)))],
+    srv = SitlServer(mission.vehicle, [("offboard", UdpEndpoint(("127.0.0.1", p_sitl), ("127.0.0.1", p_off)))],
                      lockstep=True)
     th = threading.Thread(target=srv.run, daemon=True)
     th.start()

@@ -105,7 +105,7 @@ def short_tlog(tmp_path_factory) -> bytes:
     mission_path.write_text(text)
     mission = load_mission(mission_path)
     p_sitl, p_off = free_udp_ports(2)
-    srv = SitlServer(mission, [("offboard", UdpEndpoint(("127.0.0.1", p_sitl), ("127.0.0.1", p_off)))],
+    srv = SitlServer(mission.vehicle, [("offboard", UdpEndpoint(("127.0.0.1", p_sitl), ("127.0.0.1", p_off)))],
                      lockstep=True)
     th = threading.Thread(target=srv.run, daemon=True)
     th.start()

@@ -67,7 +67,7 @@ class SitlThread:
     def __init__(self, mission=STEP_Z, **kw):
         self.p_sitl, self.p_off = free_udp_ports(2)
         self.ep = UdpEndpoint(("127.0.0.1", self.p_sitl), ("127.0.0.1", self.p_off))
-        self.srv = SitlServer(mission, [("offboard", self.ep)], lockstep=True, **kw)
+        self.srv = SitlServer(mission.vehicle, [("offboard", self.ep)], lockstep=True, **kw)
         self.errors: list[BaseException] = []
         self.thread = threading.Thread(target=self._run, daemon=True, name="sitl")
 
@@ -247,7 +247,7 @@ def test_flight_completes_under_a_flood_at_the_offboards_port(clean_rmse, tmp_pa
 # ------------------------------------------------------------------- (c) autopilot, fuzzed bytes
 def _bench(offboard: bool):
     """An autopilot over the hover vehicle with one MemoryPipe link; optionally armed in OFFBOARD."""
-    v = build_vehicle(HOVER)
+    v = build_vehicle(HOVER.vehicle)
     ap = Autopilot(v, HOVER.control_dt)
     ap_end, peer_end = MemoryPipe.pair()
     link = ap.add_link("offboard", ap_end.send)
@@ -395,7 +395,7 @@ def test_lockstep_flight_survives_a_truncated_frame_before_every_command():
     # the SITL's link, by a stranger's truncated frame (as a flood delivers them, by chance)
     sitl_end, off_end = MemoryPipe(), _TruncatingPipe()
     sitl_end.other, off_end.other = off_end, sitl_end
-    srv = SitlServer(HOVER, [("offboard", sitl_end)], lockstep=True)
+    srv = SitlServer(HOVER.vehicle, [("offboard", sitl_end)], lockstep=True)
     off_end.srv = srv
     flight = OffboardFlight(HOVER, make_controller("afxtdobc", HOVER.airframe, PROFILE), OffboardClient(off_end),
                             FlyOptions())

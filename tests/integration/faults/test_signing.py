@@ -54,7 +54,7 @@ class SignedSitl:
             self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{self.p_client}", source_system=255,
                                                    source_component=190)
         self.ep = UdpEndpoint(("127.0.0.1", self.p_sitl), ("127.0.0.1", self.p_client))
-        self.srv = SitlServer(mission, [("offboard", self.ep)], lockstep=True, signing_key=key)
+        self.srv = SitlServer(mission.vehicle, [("offboard", self.ep)], lockstep=True, signing_key=key)
         self.errors: list[BaseException] = []
         self.thread = threading.Thread(target=self._run, daemon=True, name="sitl")
         if client:
@@ -386,7 +386,7 @@ def _fly_dropping_one_answer(tmp_path: Path, key: bytes | None):
     mission = load_mission(short)
     sitl_end, off_end = MemoryPipe(), _DropOneAnswer(drop_us=400_000)
     sitl_end.other, off_end.other = off_end, sitl_end
-    srv = SitlServer(mission, [("offboard", sitl_end)], lockstep=True, signing_key=key)
+    srv = SitlServer(mission.vehicle, [("offboard", sitl_end)], lockstep=True, signing_key=key)
     off_end.srv = srv
     client = OffboardClient(off_end, signing_key=key)
     flight = OffboardFlight(mission, make_controller("afxtdobc", mission.airframe, PROFILE), client,

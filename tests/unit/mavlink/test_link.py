@@ -26,7 +26,7 @@ def _signed(frame: bytes) -> bool:
 
 def test_every_frame_type_the_sitl_sends_is_signed_under_signing():
     # Given a SITL autopilot with a signing key, every stream at its fastest and each one-shot message requested
-    ap = Autopilot(build_vehicle(HOVER), HOVER.control_dt, signing_key=KEY)
+    ap = Autopilot(build_vehicle(HOVER.vehicle), HOVER.control_dt, signing_key=KEY)
     ap_end, peer = MemoryPipe.pair()
     ap.add_link("peer", ap_end.send)
     ap.params.set_internal("SIM_GT_ENABLE", 1)
@@ -54,7 +54,7 @@ def test_every_frame_type_the_sitl_sends_is_signed_under_signing():
 
 
 def test_without_a_key_the_same_frames_are_unsigned():
-    ap = Autopilot(build_vehicle(HOVER), HOVER.control_dt)
+    ap = Autopilot(build_vehicle(HOVER.vehicle), HOVER.control_dt)
     ap_end, peer = MemoryPipe.pair()
     ap.add_link("peer", ap_end.send)
     ap.streams.set_interval(ESC_STATUS.id, 1, 0.0)

@@ -22,7 +22,7 @@ from fxt_offboard.mission import (
 from fxt_offboard.base.airframe import load_airframe
 from sitl.plant.disturbances import Composite, paper_force, paper_moment
 
-MISSIONS = Path(__file__).resolve().parents[3] / "missions"
+MISSIONS = missions_dir()  # the bundled missions (a checkout's missions/ links here)
 J0 = load_airframe("paper_quad").inertia
 
 # A small valid mission, one block per top-level table; malformed cases edit it by text replacement.

@@ -51,7 +51,7 @@ class _DyingSitl(MemoryPipe):
         self.sim_limit = sim_limit
         sitl_end = MemoryPipe()
         sitl_end.other, self.other = self, sitl_end
-        self.srv = SitlServer(STEP_Z, [("offboard", sitl_end)], lockstep=True, clock=FakeClock())
+        self.srv = SitlServer(STEP_Z.vehicle, [("offboard", sitl_end)], lockstep=True, clock=FakeClock())
         self.srv.start()
 
     def recv_all(self, limit: int = 10000) -> list[bytes]:

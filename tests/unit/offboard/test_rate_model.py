@@ -103,7 +103,7 @@ class _AnsweringSitl(MemoryPipe):
         super().__init__()
         sitl_end = MemoryPipe()
         sitl_end.other, self.other = self, sitl_end
-        self.srv = SitlServer(mission, [("offboard", sitl_end)], lockstep=False, clock=FakeClock())
+        self.srv = SitlServer(mission.vehicle, [("offboard", sitl_end)], lockstep=False, clock=FakeClock())
         self.srv.start()
 
     def recv_all(self, limit: int = 10000) -> list[bytes]:

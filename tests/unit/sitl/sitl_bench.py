@@ -60,7 +60,7 @@ class Bench:
     def __init__(self, params: dict | None = None, mission=HOVER, lockstep: bool = False, log_store=None,
                  px4_only: bool = False):
         self.mission = mission
-        self.vehicle = build_vehicle(mission)
+        self.vehicle = build_vehicle(mission.vehicle)
         self.ap = Autopilot(self.vehicle, mission.control_dt, ParamStore(params), lockstep=lockstep,
                             log_store=log_store, mission_name=mission.name, px4_only=px4_only)
         self.gcs = Peer(self.ap, "gcs", *GCS)

@@ -50,7 +50,7 @@ def bench() -> Bench:
 # ------------------------------------------------------------------------------------- identity
 def test_boot_heartbeat_identifies_a_px4_quadrotor_in_hold_standby():
     # Given a freshly booted autopilot with a listening peer (before any tick)
-    v = build_vehicle(HOVER)
+    v = build_vehicle(HOVER.vehicle)
     ap = Autopilot(v, HOVER.control_dt, ParamStore())
     peer = Peer(ap, "gcs", *GCS)
     # When it sends its boot heartbeat

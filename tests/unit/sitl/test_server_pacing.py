@@ -59,7 +59,7 @@ class Rig:
         self.srv_end = StampedPipe(self.clock)
         self.client_end = MemoryPipe()
         self.srv_end.other, self.client_end.other = self.client_end, self.srv_end
-        self.srv = SitlServer(HOVER, [("offboard", self.srv_end)], lockstep=lockstep, realtime_rate=rate,
+        self.srv = SitlServer(HOVER.vehicle, [("offboard", self.srv_end)], lockstep=lockstep, realtime_rate=rate,
                               clock=self.clock, params=ParamStore(params) if params else None)
         self.srv_end.sim = lambda: self.srv.sim_time
         self.enc = M.MAVLink(None, srcSystem=255, srcComponent=190)
