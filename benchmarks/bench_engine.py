@@ -135,7 +135,7 @@ _COLD = """
 import time
 t0 = time.perf_counter()
 from fxt_offboard.base.compiled import load_all
-import fxt_offboard.sim.simulate, sitl.plant.dynamics
+import fxt_offboard.sim.simulate, fxt_offboard.plant.dynamics
 n = load_all()
 t1 = time.perf_counter()
 from fxt_offboard.analysis.batch import Run, fly_batch

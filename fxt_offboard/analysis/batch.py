@@ -36,7 +36,7 @@ from fxt_offboard.sim import engine as E
 from fxt_offboard.sim.flightlog import FlightLog
 from fxt_offboard.sim.parallel import available_threads, fly_group, threads
 from fxt_offboard.sim.simulate import FlightArrays, flight_arrays, flight_meta, simulate
-from sitl.plant import kernels as K
+from fxt_offboard.plant import kernels as K
 
 __all__ = ["Run", "RunResult", "BatchResult", "fly_batch", "DEFAULT_GROUP"]
 

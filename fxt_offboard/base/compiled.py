@@ -48,7 +48,7 @@ _LOG = logging.getLogger(__name__)
 _ROOT = Path(__file__).resolve().parents[2]
 #: the folders whose Python files make up the compiled cores (entry points and what they inline)
 COMPILED_SOURCES = tuple(_ROOT / p for p in ("fxt_offboard/base", "fxt_offboard/control", "fxt_offboard/sim",
-                                             "sitl/plant"))
+                                             "fxt_offboard/plant"))
 
 
 def source_stamp(folders=COMPILED_SOURCES) -> str:

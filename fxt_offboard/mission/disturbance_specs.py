@@ -12,7 +12,7 @@ from typing import Any
 
 from fxt_offboard.base.airframe import Airframe
 from fxt_offboard.base.config import field
-from sitl.plant.disturbances import Constant, Disturbance, Sinusoid, Step, paper_force, paper_moment
+from fxt_offboard.plant.disturbances import Constant, Disturbance, Sinusoid, Step, paper_force, paper_moment
 
 __all__ = [
     "DisturbanceSpec",

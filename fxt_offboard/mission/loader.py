@@ -14,7 +14,7 @@ from fxt_offboard.base.airframe import Airframe, bundled_airframes, load_airfram
 from fxt_offboard.base.config import ConfigError, check_keys, field, from_table, load_toml
 from fxt_offboard.mission.disturbance_specs import DISTURBANCE_KINDS, DisturbanceSpec
 from fxt_offboard.mission.mission import InitialState, MetricWindows, Mission, RefStep, Scenario, Sensors
-from sitl.plant.vehicle_config import DEFAULT_LOOP_RATE_HZ
+from fxt_offboard.plant.vehicle_config import DEFAULT_LOOP_RATE_HZ
 
 __all__ = ["load_mission", "bundled_missions", "missions_dir"]
 

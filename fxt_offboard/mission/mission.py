@@ -34,8 +34,8 @@ import numpy as np
 from fxt_offboard.base.airframe import Airframe
 from fxt_offboard.base.config import ConfigError, check_fields, field
 from fxt_offboard.mission.disturbance_specs import DisturbanceSpec
-from sitl.plant.disturbances import Composite, Disturbance
-from sitl.plant.vehicle_config import DEFAULT_LOOP_RATE_HZ, InitialState, Sensors, VehicleConfig
+from fxt_offboard.plant.disturbances import Composite, Disturbance
+from fxt_offboard.plant.vehicle_config import DEFAULT_LOOP_RATE_HZ, InitialState, Sensors, VehicleConfig
 
 __all__ = ["Mission", "InitialState", "RefStep", "Scenario", "Sensors", "MetricWindows", "Reference"]
 

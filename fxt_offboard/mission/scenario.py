@@ -8,8 +8,8 @@ from __future__ import annotations
 import math
 
 from fxt_offboard.mission.mission import Mission
-from sitl.plant.dynamics import QuadrotorPlant
-from sitl.plant.vehicle_config import SensorNoise
+from fxt_offboard.plant.dynamics import QuadrotorPlant
+from fxt_offboard.plant.vehicle_config import SensorNoise
 
 __all__ = ["build_plant", "initial_plant_state", "disturbance_onsets", "SensorNoise", "delay_ticks"]
 

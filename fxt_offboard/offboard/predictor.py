@@ -29,7 +29,7 @@ from fxt_offboard.control.controllers import VehicleState
 from fxt_offboard.base.airframe import Airframe
 from fxt_offboard.base.rotations import euler_zyx_from_quat
 from fxt_offboard.offboard.rate_model import RateLoopModel
-from sitl.plant.dynamics import QuadrotorPlant
+from fxt_offboard.plant.dynamics import QuadrotorPlant
 
 __all__ = ["DelayPredictor"]
 

@@ -25,7 +25,7 @@ from fxt_offboard.base.compiled import A1, A2, compiled, jitable
 from fxt_offboard.base.rotations import euler_zyx_from_quat
 from fxt_offboard.control import cascade as C
 from fxt_offboard.sim.flightlog import LOG_FIELDS
-from sitl.plant import kernels as K
+from fxt_offboard.plant import kernels as K
 
 __all__ = ["LOG_SLICES", "LOG_WIDTH", "REF_COLS", "fly_ticks", "fly", "measure_tick", "record_tick",
            "STOP_DIVERGED_Z", "SCRATCH", "link_cores"]
@@ -51,14 +51,14 @@ SCRATCH = 29  # floats of record scratch: 17 derivatives, 12 truth values
 
 
 #: the plant's truth and RK4 as :func:`_record_and_advance` calls them (bound to the compiled cores
-#: of :mod:`sitl.plant.kernels` by :func:`link_plant`, as the halves below are by :func:`link_cores`)
+#: of :mod:`fxt_offboard.plant.kernels` by :func:`link_plant`, as the halves below are by :func:`link_cores`)
 _truth = K.truth_impl
 _advance = K.advance_impl
 
 
 def link_plant() -> None:
-    """Bind the record half's plant calls to the compiled :data:`sitl.plant.kernels.truth` and
-    :data:`~sitl.plant.kernels.advance`."""
+    """Bind the record half's plant calls to the compiled :data:`fxt_offboard.plant.kernels.truth` and
+    :data:`~fxt_offboard.plant.kernels.advance`."""
     global _truth, _advance
     _truth, _advance = K.truth.load(), K.advance.load()
 

@@ -40,7 +40,7 @@ ENGINES = ("auto", "compiled", "stepwise")
 @dataclass(frozen=True)
 class FlightArrays:
     """A mission as the compiled loops read it: plant parameters and disturbance table
-    (:mod:`sitl.plant.kernels`), initial state, reference table, periods and tick count, the
+    (:mod:`fxt_offboard.plant.kernels`), initial state, reference table, periods and tick count, the
     measurement noise of every tick (``noisy``) and the delay in ticks."""
 
     pp: np.ndarray

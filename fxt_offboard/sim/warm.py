@@ -21,7 +21,7 @@ from fxt_offboard.base.compiled import Compiled, jit_disabled
 from fxt_offboard.control import cascade as C
 from fxt_offboard.sim import engine as E
 from fxt_offboard.sim import parallel as P
-from sitl.plant import kernels as K
+from fxt_offboard.plant import kernels as K
 
 __all__ = ["CORES", "ORDERS", "load", "start"]
 

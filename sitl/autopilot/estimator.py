@@ -1,6 +1,6 @@
 """What the bundled autopilot streams as its state estimate (docs/design.md §2.4): the plant state
 ``delay`` loop periods ago, plus the vehicle's measurement noise of the tick, the same noise the
-in-process simulator adds at the same tick (:class:`sitl.plant.vehicle_config.SensorNoise`).
+in-process simulator adds at the same tick (:class:`fxt_offboard.plant.vehicle_config.SensorNoise`).
 Without noise and delay it is the plant state itself, bit for bit.
 
 The autopilot's own loops (position cascade, navigator, land detector) fly on the true state, as
@@ -13,7 +13,7 @@ from collections import deque
 from collections.abc import Sequence
 
 from fxt_offboard.base.rotations import euler_zyx_from_quat, quat_from_euler_zyx
-from sitl.plant.vehicle_config import SensorNoise, Sensors
+from fxt_offboard.plant.vehicle_config import SensorNoise, Sensors
 
 __all__ = ["Estimator"]
 

@@ -31,7 +31,7 @@ from sitl.autopilot.position_control import AttitudeController, AttitudeGains, P
 from fxt_offboard.control.rate_control import RateController, default_rate_gains, torque_authority
 from sitl.autopilot.estimator import Estimator
 from sitl.autopilot.vehicle import Vehicle
-from sitl.plant.vehicle_config import VehicleConfig
+from fxt_offboard.plant.vehicle_config import VehicleConfig
 
 __all__ = ["SitlServer", "TickStats", "build_vehicle", "serve_udp"]
 

@@ -31,7 +31,7 @@ def test_every_import_contract_is_kept():
 
 @pytest.mark.parametrize("module, line, contract", [
     ("fxt_offboard/control/sig.py", "import pymavlink", "laws are pure"),
-    ("sitl/plant/dynamics.py", "import time", "laws are pure"),
+    ("fxt_offboard/plant/dynamics.py", "import time", "laws are pure"),
     ("sitl/autopilot/streams.py", "import fxt_offboard.offboard.client", "SITL imports nothing"),
     ("fxt_offboard/analysis/metrics.py", "import sitl.autopilot.server", "campaigns never import"),
     ("fxt_offboard/base/frames.py", "import fxt_offboard.mission", "Floors"),

@@ -51,7 +51,7 @@ def test_the_cache_stamp_changes_with_any_compiled_source(tmp_path):
 
 
 _LOAD_TRUTH = """
-from sitl.plant import kernels as K
+from fxt_offboard.plant import kernels as K
 st = K.truth.load().stats
 print(sum(st.cache_hits.values()), sum(st.cache_misses.values()))
 """
@@ -69,11 +69,11 @@ def _waiters(path) -> int:
 def test_processes_starting_on_an_empty_cache_compile_a_core_once(tmp_path):
     import fcntl
 
-    from sitl.plant import kernels as K
+    from fxt_offboard.plant import kernels as K
 
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
     # Given the lock of a core held, and two processes started on an empty cache that both need it
-    lock = subprocess.run([sys.executable, "-c", "from sitl.plant import kernels as K; print(K.truth.lock_path())"],
+    lock = subprocess.run([sys.executable, "-c", "from fxt_offboard.plant import kernels as K; print(K.truth.lock_path())"],
                           env=env, capture_output=True, text=True, check=True).stdout.strip()
     Path(lock).parent.mkdir(exist_ok=True)
     with open(lock, "a") as f:
@@ -89,7 +89,7 @@ def test_processes_starting_on_an_empty_cache_compile_a_core_once(tmp_path):
     # When it is released: one compiles the core and writes the cache, the other loads what it wrote
     counts = sorted(tuple(map(int, p.communicate(timeout=100)[0].split())) for p in procs)
     assert counts == [(0, 1), (1, 0)], counts
-    assert K.truth.lock_path().name.endswith("sitl.plant.kernels.truth_impl.lock")
+    assert K.truth.lock_path().name.endswith("fxt_offboard.plant.kernels.truth_impl.lock")
 
 
 def test_numba_still_has_the_cache_internals_the_stamp_relies_on():

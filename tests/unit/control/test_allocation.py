@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from fxt_offboard.control.allocation import Allocator
 from fxt_offboard.base.airframe import load_airframe
-from sitl.plant.dynamics import QuadrotorPlant
+from fxt_offboard.plant.dynamics import QuadrotorPlant
 
 AF = load_airframe("paper_quad")
 ALLOC = Allocator(AF.arm_length, AF.thrust_coeff, AF.drag_coeff, AF.omega_min, AF.omega_max)

@@ -17,9 +17,9 @@ from fxt_offboard.control.gains import load_profile
 from fxt_offboard.mission import load_mission
 from fxt_offboard.sim.simulate import simulate
 from fxt_offboard.base.airframe import load_airframe
-from sitl.plant.disturbances import Composite, paper_force, paper_moment
+from fxt_offboard.plant.disturbances import Composite, paper_force, paper_moment
 from fxt_offboard.base.rotations import euler_zyx_from_quat
-from sitl.plant.dynamics import QuadrotorPlant
+from fxt_offboard.plant.dynamics import QuadrotorPlant
 
 AF = load_airframe("paper_quad")
 PROFILES = {name: load_profile(name) for name in ("paper", "recommended")}

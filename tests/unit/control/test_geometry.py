@@ -15,9 +15,9 @@ from fxt_offboard.control.geometry import (
     thrust_attitude,
 )
 from fxt_offboard.base.airframe import load_airframe
-from sitl.plant.disturbances import Constant
+from fxt_offboard.plant.disturbances import Constant
 from fxt_offboard.base.rotations import euler_zyx_from_quat, matrix_from_quat, quat_from_euler_zyx
-from sitl.plant.dynamics import OMEGA, QUAT, QuadrotorPlant
+from fxt_offboard.plant.dynamics import OMEGA, QUAT, QuadrotorPlant
 
 AF = load_airframe("paper_quad")
 J0 = AF.inertia

@@ -13,8 +13,8 @@ import pytest
 from fxt_offboard.base.config import ConfigError, from_table, to_table
 from fxt_offboard.control.allocation import Allocator
 from fxt_offboard.base.airframe import load_airframe
-from sitl.plant.disturbances import Constant
-from sitl.plant.dynamics import OMEGA, QUAT, QuadrotorPlant
+from fxt_offboard.plant.disturbances import Constant
+from fxt_offboard.plant.dynamics import OMEGA, QUAT, QuadrotorPlant
 from sitl.autopilot.parameters import ParamStore, rate_gains_from, vehicle_torque_max
 from fxt_offboard.control.rate_control import RateController, RateGains, default_rate_gains, torque_authority
 

@@ -20,7 +20,7 @@ from fxt_offboard.mission import (
     missions_dir,
 )
 from fxt_offboard.base.airframe import load_airframe
-from sitl.plant.disturbances import Composite, paper_force, paper_moment
+from fxt_offboard.plant.disturbances import Composite, paper_force, paper_moment
 
 MISSIONS = missions_dir()  # the bundled missions (a checkout's missions/ links here)
 J0 = load_airframe("paper_quad").inertia

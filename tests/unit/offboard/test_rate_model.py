@@ -24,7 +24,7 @@ from sitl.autopilot.parameters import ParamStore, rate_controller_for, rate_gain
 from sitl.autopilot.server import SitlServer
 from sitl.autopilot.position_control import AttitudeController, AttitudeGains, PositionController, PositionGains
 from sitl.autopilot.vehicle import RatesCommand, Vehicle
-from sitl.plant.dynamics import QuadrotorPlant
+from fxt_offboard.plant.dynamics import QuadrotorPlant
 
 
 @pytest.fixture(params=["paper_quad", "px4_quad"])

@@ -1,4 +1,4 @@
-"""Disturbance models (sitl.plant.disturbances, docs/design.md §2.3 / eq. (4.1), deviations D15–D17)."""
+"""Disturbance models (fxt_offboard.plant.disturbances, docs/design.md §2.3 / eq. (4.1), deviations D15–D17)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from fxt_offboard.base.airframe import load_airframe
-from sitl.plant.kernels import disturbance_at
-from sitl.plant.disturbances import (
+from fxt_offboard.plant.kernels import disturbance_at
+from fxt_offboard.plant.disturbances import (
     ZERO6,
     Composite,
     Constant,

@@ -1,4 +1,4 @@
-"""SITL truth model (sitl.plant.dynamics, docs/design.md §1 and §2): hover, signs, gyroscopics, RK4 accuracy,
+"""SITL truth model (fxt_offboard.plant.dynamics, docs/design.md §1 and §2): hover, signs, gyroscopics, RK4 accuracy,
 limits."""
 
 from __future__ import annotations
@@ -13,8 +13,8 @@ from scipy.integrate import solve_ivp
 from fxt_offboard.base.airframe import Airframe, load_airframe
 from fxt_offboard.base.config import ConfigError, from_table
 from fxt_offboard.base.rotations import euler_zyx_from_quat, matrix_from_quat, quat_from_euler_zyx
-from sitl.plant.disturbances import Composite, Constant, paper_force, paper_moment
-from sitl.plant.dynamics import (
+from fxt_offboard.plant.disturbances import Composite, Constant, paper_force, paper_moment
+from fxt_offboard.plant.dynamics import (
     N_STATES,
     OMEGA,
     POS,
@@ -162,7 +162,7 @@ def test_gyroscopic_term_matches_formula_and_sign():
 
 def test_translational_and_kinematic_derivatives_match_formula():
     # Given a tilted, rotating state and an uneven rotor command, plus a constant force/moment disturbance
-    from sitl.plant.disturbances import Constant
+    from fxt_offboard.plant.disturbances import Constant
 
     dist = Composite([Constant("force", (0.3, -0.2, 0.1)), Constant("moment", (1e-3, -2e-3, 5e-4))])
     plant = _plant(inertia_scale=1.3, disturbance=dist)

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import fxt_offboard.analysis.batch  # noqa: F401  (every module that defines a core of the package)
 import fxt_offboard.sim.simulate  # noqa: F401
-import sitl.plant.dynamics  # noqa: F401
+import fxt_offboard.plant.dynamics  # noqa: F401
 from fxt_offboard.base.compiled import _NUMBA
 from fxt_offboard.sim.warm import CORES, ORDERS
 

@@ -13,9 +13,9 @@ import pytest
 from fxt_offboard.base.config import ConfigError, from_table, to_table
 from fxt_offboard.control.allocation import Allocator
 from fxt_offboard.base.airframe import load_airframe
-from sitl.plant.disturbances import Constant
+from fxt_offboard.plant.disturbances import Constant
 from fxt_offboard.base.rotations import euler_zyx_from_quat, quat_from_euler_zyx
-from sitl.plant.dynamics import OMEGA, POS, QUAT, VEL, QuadrotorPlant
+from fxt_offboard.plant.dynamics import OMEGA, POS, QUAT, VEL, QuadrotorPlant
 from sitl.autopilot.position_control import (
     AttitudeController,
     AttitudeGains,

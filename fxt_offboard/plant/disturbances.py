@@ -4,7 +4,7 @@ Every model maps time to a 6-tuple ``(fx, fy, fz, mx, my, mz)``: a force in the 
 (paper frame, z up) in N and a moment about the body axes (x forward, y left, z up) in N m.
 Models compose by summation (:class:`Composite`). They are pure functions of time: no state,
 no I/O. Each model describes itself as rows of the plant's disturbance table (:meth:`table`), which
-the compiled plant evaluates at every RK4 stage (:func:`sitl.plant.kernels.disturbance_at`);
+the compiled plant evaluates at every RK4 stage (:func:`fxt_offboard.plant.kernels.disturbance_at`);
 :meth:`value` evaluates the same table from Python.
 
 Moment amplitudes may be given in the paper's *normalized* units (rad/s^2, the tau_ext of (2.6));
@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sitl.plant.kernels import DIST_COLS, DIST_CONSTANT, DIST_SINUSOID, DIST_STEP, disturbance_at
+from fxt_offboard.plant.kernels import DIST_COLS, DIST_CONSTANT, DIST_SINUSOID, DIST_STEP, disturbance_at
 
 __all__ = [
     "Disturbance",
@@ -44,7 +44,7 @@ class Disturbance:
         raise NotImplementedError
 
     def table(self) -> np.ndarray:
-        """(rows, DIST_COLS) float array for :func:`sitl.plant.kernels.disturbance_at`."""
+        """(rows, DIST_COLS) float array for :func:`fxt_offboard.plant.kernels.disturbance_at`."""
         return np.array(self.rows(), dtype=np.float64).reshape(-1, DIST_COLS)
 
     def value(self, t: float) -> tuple[float, float, float, float, float, float]:

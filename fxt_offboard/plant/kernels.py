@@ -1,8 +1,8 @@
 """The plant's compiled core (docs/design.md §2.2, §2.3): disturbance evaluation, rotor forces,
 rigid-body derivatives and the fixed-step RK4, as numba functions on flat float arrays.
 
-This is the one implementation of the plant's arithmetic: :class:`~sitl.plant.dynamics.QuadrotorPlant`
-and :mod:`~sitl.plant.disturbances` call it from Python, the compiled closed loops call it directly.
+This is the one implementation of the plant's arithmetic: :class:`~fxt_offboard.plant.dynamics.QuadrotorPlant`
+and :mod:`~fxt_offboard.plant.disturbances` call it from Python, the compiled closed loops call it directly.
 With ``NUMBA_DISABLE_JIT=1`` the same functions run as plain Python (slowly).
 
 Layouts (index constants below):

@@ -18,8 +18,8 @@ import numpy as np
 
 from fxt_offboard.base.airframe import Airframe
 from fxt_offboard.base.config import check_fields, field
-from sitl.plant.disturbances import Composite, Disturbance
-from sitl.plant.dynamics import QuadrotorPlant
+from fxt_offboard.plant.disturbances import Composite, Disturbance
+from fxt_offboard.plant.dynamics import QuadrotorPlant
 
 __all__ = ["VehicleConfig", "InitialState", "Sensors", "SensorNoise", "DEFAULT_LOOP_RATE_HZ"]
 

@@ -9,7 +9,7 @@ converted elsewhere, never here.
 State vector ``x`` (index constants below): ``pos_enu[3], vel_enu[3], q_wxyz[4], omega_flu[3],
 rotor_omega[4]``; methods take any sequence and return lists of floats.
 
-The arithmetic is the compiled core of :mod:`sitl.plant.kernels`; this class holds one plant's
+The arithmetic is the compiled core of :mod:`fxt_offboard.plant.kernels`; this class holds one plant's
 parameters and disturbance table and calls it.
 """
 
@@ -22,8 +22,8 @@ import numpy as np
 
 from fxt_offboard.base.airframe import Airframe
 from fxt_offboard.base.rotations import euler_zyx_from_quat, quat_from_euler_zyx
-from sitl.plant import kernels as K
-from sitl.plant.disturbances import Disturbance, NoDisturbance
+from fxt_offboard.plant import kernels as K
+from fxt_offboard.plant.disturbances import Disturbance, NoDisturbance
 
 __all__ = [
     "QuadrotorPlant",
@@ -49,7 +49,7 @@ class QuadrotorPlant:
     ``inertia_scale`` multiplies the airframe's nominal inertia (J = kJ J0, the paper's 30 %
     uncertainty), ``mass_scale`` its mass; ``motor_lag`` is the first-order rotor time constant [s] (0 = ideal rotors);
     ``disturbance`` adds external force (inertial) and moment (body); ``time_grid`` > 0 snaps
-    disturbance times onto that grid (the half plant step; :func:`sitl.plant.kernels.disturbance_at`).
+    disturbance times onto that grid (the half plant step; :func:`fxt_offboard.plant.kernels.disturbance_at`).
     """
 
     def __init__(
@@ -138,7 +138,7 @@ class QuadrotorPlant:
 
     def truth(self, t: float, x: Sequence[float], u: Sequence[float]) -> tuple[float, ...]:
         """Linear acceleration (ENU), Euler-angle accelerations and external force (ENU) and moment
-        (FLU) at ``t`` for rotor command ``u`` (:func:`sitl.plant.kernels.truth`): 12 values."""
+        (FLU) at ``t`` for rotor command ``u`` (:func:`fxt_offboard.plant.kernels.truth`): 12 values."""
         self._x[:] = x
         self._u[:] = u
         if not K.truth(self.params, self.dist_table, t, self._x, self._u, self._xd, self._truth):
@@ -151,7 +151,7 @@ class QuadrotorPlant:
 
     def advance(self, t: float, x: Sequence[float], u: Sequence[float], h: float, n: int) -> list[float]:
         """``n`` RK4 steps of length ``h`` from time ``t`` with ``u`` held over all of them
-        (:func:`sitl.plant.kernels.advance`). A non-finite command is an error."""
+        (:func:`fxt_offboard.plant.kernels.advance`). A non-finite command is an error."""
         xa = self._x
         xa[:] = x
         self._u[:] = u
@@ -168,7 +168,7 @@ class QuadrotorPlant:
 
 def plant_params(airframe: Airframe, inertia: Sequence[float], motor_lag: float, time_grid: float,
                  mass: float | None = None) -> np.ndarray:
-    """The plant parameter vector of :mod:`sitl.plant.kernels` (layout ``PP_*``); ``mass``
+    """The plant parameter vector of :mod:`fxt_offboard.plant.kernels` (layout ``PP_*``); ``mass``
     defaults to the airframe's."""
     af = airframe
     pp = np.zeros(K.PP_SIZE)
