@@ -32,7 +32,7 @@ def varied_columns(camp: Campaign, table: pa.Table) -> list[str]:
 
 
 def position_fxt_bound(profile: str) -> float | None:
-    """Lemma 1's settling bound of AFxTDOBC's position step (3.3), ``1/(K1 (1 - a)) + 1/(B1 (b - 1))``
+    """Lemma 1's settling bound (2.10) of AFxTDOBC's position step (3.3), ``1/(K1 (1 - a)) + 1/(B1 (b - 1))``
     with ``a = p/q``, ``b = q/p``, the slowest axis: the fixed-time claim in its simplest form (the
     cascade's own bound adds the filter's and the inner loops')."""
     prof = load_profile(profile)

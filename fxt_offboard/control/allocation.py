@@ -37,7 +37,8 @@ class Allocation(tuple):
 
 @jitable
 def allocate(l, rho, rho_bar, lo2, hi2, thrust, tx, ty, tz, om):
-    """Inverse mixer with rotor limits (docs/design.md §8); rotor speeds into ``om``.
+    """Inverse mixer with rotor limits, the exact inverse of (2.3)/(2.5) (docs/design.md §8); rotor
+    speeds into ``om``.
 
     ``s0 = T/(4 rho)``, ``s1 = tau_phi/(2 l rho)``, ``s2 = tau_theta/(2 l rho)``, ``s3 = tau_psi/(4 rho_bar)``;
     ``Om1^2 = s0 - s2 + s3``, ``Om2^2 = s0 - s1 - s3``, ``Om3^2 = s0 + s2 + s3``, ``Om4^2 = s0 + s1 - s3``.

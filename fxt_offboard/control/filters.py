@@ -99,7 +99,7 @@ def lowpass_step(y, tau, x, dt, out):
 
 
 class FxtCommandFilter:
-    """:func:`fxt_filter_step` with its own state (three axes)."""
+    """The fixed-time command filter (3.4) / (3.49), :func:`fxt_filter_step` with its own state (three axes)."""
 
     def __init__(self, sigma: Sequence[float], a: float = 0.6, b: float = 5.0 / 3.0, clamp: bool = True):
         if len(sigma) != 3 or not all(s > 0.0 for s in sigma):

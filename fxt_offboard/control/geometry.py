@@ -18,7 +18,8 @@ __all__ = ["coriolis_n", "thrust_attitude"]
 @jitable
 def coriolis_n(tr: Trig, eta_dot: tuple[float, float, float], w_b: tuple[float, float, float],
                j0: tuple[float, float, float]) -> tuple[float, float, float]:
-    """Normalized Coriolis term ``Cn = W^-1 [W_dot eta_dot + J0^-1 (w_b x J0 w_b)]`` (docs/design.md §6,
+    """Normalized Coriolis term ``Cn = W^-1 [W_dot eta_dot + J0^-1 (w_b x J0 w_b)]``, the
+    ``C(eta, eta_dot) eta_dot`` of (2.6) for the nominal inertia, added to (3.60) (docs/design.md §6,
     deviations D8/D9).
 
     With it the nominal model is exactly ``eta_dd = tau_n - Cn + tau_ext``.
@@ -35,7 +36,7 @@ def thrust_attitude(u: tuple[float, float, float], psi_r: float, mass: float, gr
                     fz_min: float, tilt_max: float) -> tuple[float, float, float, bool]:
     """Desired (T_d [N], phi_d, theta_d [rad]) from the virtual acceleration ``u_xi`` (docs/design.md §4, (3.41)).
 
-    ``u_xi`` is the desired ``(T/m) R e3 - g e3``; with ``f = u_xi + g e3`` limited to
+    ``u_xi`` is the desired ``(T/m) R e3 - g e3`` of (3.25); with ``f = u_xi + g e3`` limited to
     ``f_z >= fz_min`` and a tilt of at most ``tilt_max``:
     ``T_d = m |f|``, ``phi_d = asin((f_x s_psi - f_y c_psi)/|f|)``,
     ``theta_d = atan2(f_x c_psi + f_y s_psi, f_z)``. Returns also whether a limit was active.

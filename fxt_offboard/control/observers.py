@@ -51,7 +51,7 @@ class AfxtdoGains:
 def afxtdo_gains(kappa1: float, kappa2: float, r0: float, p: int, q: int, formula: str = "fixed",
                  eps: float = 0.01, l1: float | None = None, l2: float | None = None,
                  r1: float | None = None) -> AfxtdoGains:
-    """Observer gains from (3.9)/(3.10) (docs/design.md §7.2).
+    """Observer gains from (3.9)/(3.10), and (3.54)/(3.55) with the rotational gains (docs/design.md §7.2).
 
     ``formula="fixed"`` (default, deviations D2, D4): ``L1 = k1 (1/2)^m``, ``L2 = k2 6^((q-p)/2p) (1/2)^n``,
     ``r1 = k2 (p+q)/q 2^-n r0^((p-q)/2p)``, with ``m = (p+q)/2q``, ``n = (p+q)/2p``.
@@ -86,7 +86,7 @@ def afxtdo_gains(kappa1: float, kappa2: float, r0: float, p: int, q: int, formul
 
 def settling_bound(kappa1: float, kappa2: float, p: int, q: int, rho0: float = 1.0) -> float:
     """Fixed-time bound (3.21): ``T_ob <= 2q/(k1 rho0 (q-p)) + 2p/(k2 rho0 (q-p))`` [s] (deviation D5,
-    docs/design.md §7.3).
+    docs/design.md §7.3); (3.56) with the rotational gains.
 
     rho0 in (0, 1) comes from Lemma 1; rho0 -> 1 gives the smallest bound (5.83 s with Table 1).
     """
@@ -95,7 +95,7 @@ def settling_bound(kappa1: float, kappa2: float, p: int, q: int, rho0: float = 1
 
 @jitable
 def afxtdo_estimate(s_hat, h_hat, d_hat, init, gains, a, b, s, err):
-    """``d_hat[k]`` of the adaptive fixed-time disturbance observer (docs/design.md §7.1), algebraic
+    """``d_hat[k]`` of the adaptive fixed-time disturbance observer (3.7) / (3.52) (docs/design.md §7.1), algebraic
     in the current measured rate ``s`` (docs/design.md §11 step 3/5); into ``d_hat``:
 
     ``s_tilde = s - s_hat``, ``d_hat = L1 sig^a(s_tilde) + L2 sig^b(s_tilde) + h_hat S_eps(s_tilde)``.

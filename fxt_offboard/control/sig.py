@@ -72,7 +72,7 @@ def smooth_sign(x: float, eps: float) -> float:
 def stabilize(kind, k, b, a, b_exp, delta, k_lin, e, err):
     """One axis of a backstepping stabilizing term at the error ``e``:
 
-    ``STAB_FXT``:    ``k sig_delta^a(e) + b sig^(b_exp)(e)``   (AFxTDOBC, (3.3)/(3.26))
+    ``STAB_FXT``:    ``k sig_delta^a(e) + b sig^(b_exp)(e)``   (AFxTDOBC, (3.3)/(3.26), (3.47)/(3.60))
     ``STAB_POWER``:  ``k sig_delta^a(e)``                       (FTBC, docs/design.md §9)
     ``STAB_LINEAR``: ``k e``                                    (BC / ESOBC)
 

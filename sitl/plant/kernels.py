@@ -112,7 +112,9 @@ def clip_rotors(pp, u, out):
 
 @jitable
 def _rigid(pp, x, thrust, tx, ty, tz, om_r, d, out):
-    """Derivatives of the 13 rigid-body states for a rotor wrench and a disturbance (into ``out``)."""
+    """Derivatives of the 13 rigid-body states for a rotor wrench and a disturbance (into ``out``):
+    the translational dynamics (2.2) and the rotational dynamics (2.4) in their body-rate Newton-Euler
+    form (deviation D9, docs/design.md §2.2)."""
     m = pp[PP_MASS]
     jx, jy, jz = pp[PP_J], pp[PP_J + 1], pp[PP_J + 2]
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
@@ -206,7 +208,8 @@ def _advance_generic(pp, dist, t, x, cmd, h, n):
 
 @jitable
 def _stage(qw, qx, qy, qz, p, q, r, tm, tx, ty, tz, hq, d, ix, iy, iz, cx, cy, cz, inv_m, g):
-    """One RK4 stage of the ideal-rotor path: (q_wxyz', omega', vel') of the rigid body."""
+    """One RK4 stage of the ideal-rotor path: (q_wxyz', omega', vel') of the rigid body, (2.2) and
+    (2.4) in body rates as in :func:`_rigid`."""
     return (
         0.5 * (-qx * p - qy * q - qz * r),
         0.5 * (qw * p + qy * r - qz * q),
