@@ -35,6 +35,9 @@ def test_every_import_contract_is_kept():
     ("sitl/autopilot/streams.py", "import fxt_offboard.offboard.client", "SITL imports nothing"),
     ("fxt_offboard/analysis/metrics.py", "import sitl.autopilot.server", "campaigns never import"),
     ("fxt_offboard/base/frames.py", "import fxt_offboard.mission", "Floors"),
+    ("sitl/autopilot/server.py", "import fxt_offboard.mission", "SITL imports nothing"),
+    ("fxt_offboard/plant/dynamics.py", "import fxt_offboard.mission", "Floors"),
+    ("fxt_offboard/analysis/metrics.py", "import fxt_offboard.analysis.report", "No cycles"),
 ])
 def test_a_deliberate_violation_breaks_a_contract(tmp_path, module, line, contract):
     # Given a copy of the package where one module imports across a floor it must not cross
