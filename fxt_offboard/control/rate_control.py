@@ -11,10 +11,13 @@ axis, as in PX4, which the mixer turns into newton metres with the airframe's to
 
 ``f(e) = max(0, 1 - (e / 400 deg/s)^2)`` is PX4's integrator attenuation for large errors.
 ``torque_max`` is the torque of a full-scale normalized command: the full differential of the
-rotors acting on that axis (:func:`torque_authority`), so PX4's default gains (MC_ROLLRATE_P 0.15,
-MC_ROLLRATE_I 0.2, MC_ROLLRATE_D 0.003, MC_YAWRATE_P 0.2, ...) mean the same as on PX4. The
-derivative acts on the measurement (PX4 differentiates the gyro) and is low-pass filtered
-(``IMU_DGYRO_CUTOFF``).
+rotors acting on that axis (:func:`torque_authority`), so PX4's default gains
+(:data:`PX4_RATE_DEFAULTS`) mean the same as on PX4. The derivative acts on the measurement (PX4
+differentiates the gyro) and is low-pass filtered (``IMU_DGYRO_CUTOFF``).
+
+:data:`PX4_RATE_DEFAULTS` is the one place PX4's defaults of this loop are written: the SITL's
+parameter table (:mod:`sitl.autopilot.param_table`) and the offboard's model of the autopilot's loop
+(:mod:`fxt_offboard.offboard.rate_model`) read theirs from it.
 
 No time, I/O or MAVLink here: the caller owns the clock and passes ``dt``.
 """
@@ -22,15 +25,33 @@ No time, I/O or MAVLink here: the caller owns the clock and passes ``dt``.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
 
 from fxt_offboard.base.config import check_fields, field
 
-__all__ = ["RateGains", "RateController", "default_rate_gains", "torque_authority"]
+__all__ = ["RateGains", "RateController", "PX4_RATE_DEFAULTS", "RATE_AXES", "default_rate_gains",
+           "rate_gains_from_params", "torque_authority"]
 
 V3 = tuple[float, float, float]
 _I_ATTENUATION = math.radians(400.0)  # PX4: the integrator stops growing for errors beyond this
+
+RATE_AXES: tuple[tuple[str, str], ...] = (("ROLL", "RR"), ("PITCH", "PR"), ("YAW", "YR"))
+"""PX4's two spellings of each body axis in the rate loop's names: ``MC_ROLLRATE_P``, ``MC_RR_INT_LIM``."""
+
+PX4_RATE_DEFAULTS: Mapping[str, float] = MappingProxyType({
+    # PX4 v1.14 src/modules/mc_rate_control/mc_rate_control_params.c
+    "MC_ROLLRATE_P": 0.15, "MC_ROLLRATE_I": 0.2, "MC_ROLLRATE_D": 0.003, "MC_ROLLRATE_FF": 0.0, "MC_ROLLRATE_K": 1.0,
+    "MC_PITCHRATE_P": 0.15, "MC_PITCHRATE_I": 0.2, "MC_PITCHRATE_D": 0.003, "MC_PITCHRATE_FF": 0.0,
+    "MC_PITCHRATE_K": 1.0,
+    "MC_YAWRATE_P": 0.2, "MC_YAWRATE_I": 0.1, "MC_YAWRATE_D": 0.0, "MC_YAWRATE_FF": 0.0, "MC_YAWRATE_K": 1.0,
+    "MC_RR_INT_LIM": 0.3, "MC_PR_INT_LIM": 0.3, "MC_YR_INT_LIM": 0.3,
+    # PX4 src/modules/sensors/vehicle_angular_velocity/imu_gyro_parameters.c (PX4 releases have
+    # shipped 10, 20 and 30 Hz; this project has always used 30 Hz)
+    "IMU_DGYRO_CUTOFF": 30.0,
+})
+"""PX4's defaults of the rate loop's parameters (PX4 names and units), the one copy (module docstring)."""
 
 
 @dataclass(frozen=True)
@@ -43,18 +64,34 @@ class RateGains:
     d: V3 = field(unit="1 per rad/s^2", doc="derivative on the measured rate (MC_*RATE_D)", length=3, min=0.0,
                   max=1.0)
     int_lim: V3 = field(unit="-", doc="integrator limit (MC_*R_INT_LIM)", length=3, min=0.0, max=10.0)
-    ff: V3 = field((0.0, 0.0, 0.0), unit="1 per rad/s", doc="feed-forward of the rate setpoint (MC_*RATE_FF)",
+    ff: V3 = field(tuple(PX4_RATE_DEFAULTS[f"MC_{a}RATE_FF"] for a, _ in RATE_AXES), unit="1 per rad/s",
+                   doc="feed-forward of the rate setpoint (MC_*RATE_FF)",
                    length=3, min=0.0, max=10.0)
-    d_cutoff: float = field(30.0, unit="Hz", doc="low-pass on d(omega)/dt (IMU_DGYRO_CUTOFF); 0 = none",
+    d_cutoff: float = field(PX4_RATE_DEFAULTS["IMU_DGYRO_CUTOFF"], unit="Hz",
+                            doc="low-pass on d(omega)/dt (IMU_DGYRO_CUTOFF); 0 = none",
                             min=0.0, max=1e4)
 
     def __post_init__(self) -> None:
         check_fields(self)
 
 
+def rate_gains_from_params(params: Mapping[str, float]) -> RateGains:
+    """The law's gains from PX4's rate-loop parameters: MC_*RATE_P/I/D/FF times MC_*RATE_K,
+    MC_*R_INT_LIM and IMU_DGYRO_CUTOFF; a parameter missing from ``params`` or not finite takes its
+    :data:`PX4_RATE_DEFAULTS` value."""
+    def v(name: str) -> float:
+        x = params.get(name)
+        return float(x) if x is not None and math.isfinite(x) else PX4_RATE_DEFAULTS[name]
+
+    def per_axis(term: str) -> V3:
+        return tuple(v(f"MC_{a}RATE_K") * v(f"MC_{a}RATE_{term}") for a, _ in RATE_AXES)
+    return RateGains(p=per_axis("P"), i=per_axis("I"), d=per_axis("D"), ff=per_axis("FF"),
+                     int_lim=tuple(v(f"MC_{s}_INT_LIM") for _, s in RATE_AXES), d_cutoff=v("IMU_DGYRO_CUTOFF"))
+
+
 def default_rate_gains() -> RateGains:
-    """PX4's defaults (MC_ROLLRATE_P 0.15, _I 0.2, _D 0.003, MC_YAWRATE_P 0.2, _I 0.1, limits 0.3)."""
-    return RateGains(p=(0.15, 0.15, 0.2), i=(0.2, 0.2, 0.1), d=(0.003, 0.003, 0.0), int_lim=(0.3, 0.3, 0.3))
+    """The law's gains of PX4's defaults (:data:`PX4_RATE_DEFAULTS`)."""
+    return rate_gains_from_params({})
 
 
 def torque_authority(arm_length: float, thrust_coeff: float, drag_coeff: float, omega_max: float) -> V3:

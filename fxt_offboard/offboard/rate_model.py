@@ -6,37 +6,36 @@ to predict the state over the link's dead time the offboard must know what that 
 rate setpoints already on their way. This is PX4's loop in its normalized form
 (``mc_rate_control``: PID on the rate error with the derivative on the measured rate, low-passed at
 IMU_DGYRO_CUTOFF, feed-forward, MC_*RATE_K, the integrator attenuated for large errors and frozen on
-saturation), the normalized torque scaled by the airframe's full-scale torque ("+" layout,
-docs/design.md §1 item 4) and allocated to rotor speeds (§8). The gains are the autopilot's own,
-read over MAVLink before the flight (:data:`RATE_PARAMS`; PX4's defaults for any it does not
-answer). It is a model of the other side of the link, as the predictor's nominal plant is of the
-vehicle: the offboard never imports the autopilot (README, "The house: floors").
+saturation), the normalized torque scaled by the airframe's full-scale torque (its rotor layout,
+:data:`fxt_offboard.base.airframe.PLUS`, docs/design.md §1 item 4) and allocated to rotor speeds
+(§8). The gains are the autopilot's own, read over MAVLink before the flight (:data:`RATE_PARAMS`;
+PX4's defaults for any it does not answer:
+:data:`~fxt_offboard.control.rate_control.PX4_RATE_DEFAULTS`, the copy the SITL's parameter table
+reads too). It is a model of the other side of the link, as the predictor's nominal plant is of
+the vehicle: the offboard never imports the autopilot (README, "The house: floors").
 
 Pure: no sockets, no clocks.
 """
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 from fxt_offboard.base.airframe import Airframe
 from fxt_offboard.control.allocation import Allocator
-from fxt_offboard.control.rate_control import RateController, RateGains, torque_authority
+from fxt_offboard.control.rate_control import (
+    PX4_RATE_DEFAULTS,
+    RateController,
+    RateGains,
+    rate_gains_from_params,
+    torque_authority,
+)
 
 __all__ = ["RateLoopGains", "RateLoopModel", "RATE_PARAMS", "PX4_RATE_DEFAULTS"]
 
 V3 = tuple[float, float, float]
-_AXES = (("ROLL", "RR"), ("PITCH", "PR"), ("YAW", "YR"))
 
-PX4_RATE_DEFAULTS: dict[str, float] = {
-    "MC_ROLLRATE_P": 0.15, "MC_ROLLRATE_I": 0.2, "MC_ROLLRATE_D": 0.003, "MC_ROLLRATE_FF": 0.0, "MC_ROLLRATE_K": 1.0,
-    "MC_PITCHRATE_P": 0.15, "MC_PITCHRATE_I": 0.2, "MC_PITCHRATE_D": 0.003, "MC_PITCHRATE_FF": 0.0,
-    "MC_PITCHRATE_K": 1.0, "MC_YAWRATE_P": 0.2, "MC_YAWRATE_I": 0.1, "MC_YAWRATE_D": 0.0, "MC_YAWRATE_FF": 0.0,
-    "MC_YAWRATE_K": 1.0, "MC_RR_INT_LIM": 0.3, "MC_PR_INT_LIM": 0.3, "MC_YR_INT_LIM": 0.3,
-    "IMU_DGYRO_CUTOFF": 30.0,
-}
 RATE_PARAMS: tuple[str, ...] = tuple(PX4_RATE_DEFAULTS)
 """The autopilot's parameters the model reads (PX4 names and units)."""
 
@@ -55,15 +54,10 @@ class RateLoopGains:
 
     @classmethod
     def from_params(cls, params: Mapping[str, float]) -> "RateLoopGains":
-        """From the autopilot's parameter values (PX4's defaults for the missing ones)."""
-        def v(name: str) -> float:
-            x = params.get(name)
-            return float(x) if x is not None and math.isfinite(x) else PX4_RATE_DEFAULTS[name]
-
-        def per_axis(term: str) -> V3:
-            return tuple(v(f"MC_{a}RATE_K") * v(f"MC_{a}RATE_{term}") for a, _ in _AXES)
-        return cls(per_axis("P"), per_axis("I"), per_axis("D"), per_axis("FF"),
-                   tuple(v(f"MC_{s}_INT_LIM") for _, s in _AXES), v("IMU_DGYRO_CUTOFF"))
+        """From the autopilot's parameter values (PX4's defaults for the missing ones), as the
+        autopilot's law reads them (:func:`~fxt_offboard.control.rate_control.rate_gains_from_params`)."""
+        g = rate_gains_from_params(params)
+        return cls(g.p, g.i, g.d, g.ff, g.int_lim, g.d_cutoff)
 
 
 class RateLoopModel:

@@ -6,12 +6,20 @@ parameters the SITL has no counterpart for (RC and data-link failsafes without R
 ids), and those are stored and echoed like PX4 does but change nothing (docs/mavlink.md,
 "Parameters"). Per-airframe defaults (as PX4's airframe files set them) come from
 :func:`airframe_defaults`.
+
+The defaults of the rate and attitude loops are not written here: they are read from the laws'
+one copy of them (:data:`fxt_offboard.control.rate_control.PX4_RATE_DEFAULTS`,
+:data:`sitl.autopilot.position_control.PX4_ATTITUDE_DEFAULTS`), which the offboard's model of the
+rate loop reads too.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+from fxt_offboard.control.rate_control import PX4_RATE_DEFAULTS as _RATE
+from sitl.autopilot.position_control import PX4_ATTITUDE_DEFAULTS as _ATT
 
 __all__ = ["ParamSpec", "PARAM_SPECS", "READ_ONLY", "OBL_ACT_LAND", "OBL_ACT_HOLD", "OBL_ACT_RTL",
            "airframe_defaults"]
@@ -50,15 +58,17 @@ def _i(name: str, default: int, lo: int, hi: int, doc: str, choices: tuple[int, 
     return ParamSpec(name, default, lo, hi, True, doc, choices, used)
 
 
-def _rate_axis(axis: str, short: str, p: float, i: float, d: float) -> tuple[ParamSpec, ...]:
+def _rate_axis(axis: str, short: str) -> tuple[ParamSpec, ...]:
     a = axis.lower()
+    r = f"MC_{axis}RATE_"
     return (
-        _f(f"MC_{axis}RATE_P", p, 0.0, 0.6, f"{a} rate P (normalized torque per rad/s)"),
-        _f(f"MC_{axis}RATE_I", i, 0.0, 5.0, f"{a} rate I (normalized torque per rad)"),
-        _f(f"MC_{axis}RATE_D", d, 0.0, 0.1, f"{a} rate D (normalized torque per rad/s^2)"),
-        _f(f"MC_{axis}RATE_FF", 0.0, 0.0, 1.0, f"{a} rate feed-forward"),
-        _f(f"MC_{axis}RATE_K", 1.0, 0.01, 5.0, f"{a} rate gain multiplying P, I, D, FF"),
-        _f(f"MC_{short}_INT_LIM", 0.3, 0.0, 1.0, f"{a} rate integrator limit (normalized torque)"),
+        _f(r + "P", _RATE[r + "P"], 0.0, 0.6, f"{a} rate P (normalized torque per rad/s)"),
+        _f(r + "I", _RATE[r + "I"], 0.0, 5.0, f"{a} rate I (normalized torque per rad)"),
+        _f(r + "D", _RATE[r + "D"], 0.0, 0.1, f"{a} rate D (normalized torque per rad/s^2)"),
+        _f(r + "FF", _RATE[r + "FF"], 0.0, 1.0, f"{a} rate feed-forward"),
+        _f(r + "K", _RATE[r + "K"], 0.01, 5.0, f"{a} rate gain multiplying P, I, D, FF"),
+        _f(f"MC_{short}_INT_LIM", _RATE[f"MC_{short}_INT_LIM"], 0.0, 1.0,
+           f"{a} rate integrator limit (normalized torque)"),
     )
 
 
@@ -105,17 +115,18 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _f("MPC_Z_VEL_D_ACC", 0.0, 0.0, 2.0, "vertical velocity D [m/s^2 per m/s^2]"),
     _f("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "yaw rate limit in the auto modes [deg/s]"),
     # multicopter attitude and rate control
-    _f("MC_ROLL_P", 6.5, 0.0, 12.0, "roll attitude P [1/s]"),
-    _f("MC_PITCH_P", 6.5, 0.0, 12.0, "pitch attitude P [1/s]"),
-    _f("MC_YAW_P", 2.8, 0.0, 5.0, "yaw attitude P [1/s]"),
-    _f("MC_YAW_WEIGHT", 0.4, 0.0, 1.0, "yaw weight of the attitude error"),
-    _f("MC_ROLLRATE_MAX", 220.0, 0.0, 1800.0, "roll rate limit [deg/s]"),
-    _f("MC_PITCHRATE_MAX", 220.0, 0.0, 1800.0, "pitch rate limit [deg/s]"),
-    _f("MC_YAWRATE_MAX", 200.0, 0.0, 1800.0, "yaw rate limit [deg/s]"),
-    *_rate_axis("ROLL", "RR", 0.15, 0.2, 0.003),
-    *_rate_axis("PITCH", "PR", 0.15, 0.2, 0.003),
-    *_rate_axis("YAW", "YR", 0.2, 0.1, 0.0),
-    _f("IMU_DGYRO_CUTOFF", 30.0, 0.0, 1000.0, "low-pass of the rate derivative (D term) [Hz]; 0 off"),
+    _f("MC_ROLL_P", _ATT["MC_ROLL_P"], 0.0, 12.0, "roll attitude P [1/s]"),
+    _f("MC_PITCH_P", _ATT["MC_PITCH_P"], 0.0, 12.0, "pitch attitude P [1/s]"),
+    _f("MC_YAW_P", _ATT["MC_YAW_P"], 0.0, 5.0, "yaw attitude P [1/s]"),
+    _f("MC_YAW_WEIGHT", _ATT["MC_YAW_WEIGHT"], 0.0, 1.0, "yaw weight of the attitude error"),
+    _f("MC_ROLLRATE_MAX", _ATT["MC_ROLLRATE_MAX"], 0.0, 1800.0, "roll rate limit [deg/s]"),
+    _f("MC_PITCHRATE_MAX", _ATT["MC_PITCHRATE_MAX"], 0.0, 1800.0, "pitch rate limit [deg/s]"),
+    _f("MC_YAWRATE_MAX", _ATT["MC_YAWRATE_MAX"], 0.0, 1800.0, "yaw rate limit [deg/s]"),
+    *_rate_axis("ROLL", "RR"),
+    *_rate_axis("PITCH", "PR"),
+    *_rate_axis("YAW", "YR"),
+    _f("IMU_DGYRO_CUTOFF", _RATE["IMU_DGYRO_CUTOFF"], 0.0, 1000.0,
+       "low-pass of the rate derivative (D term) [Hz]; 0 off"),
     # land detector
     _f("LNDMC_Z_VEL_MAX", 0.5, 0.1, 10.0, "land detector: largest vertical speed [m/s]"),
     _f("LNDMC_XY_VEL_MAX", 1.5, 0.1, 10.0, "land detector: largest horizontal speed [m/s]"),

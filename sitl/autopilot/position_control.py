@@ -28,8 +28,9 @@ No time, I/O or MAVLink here: the caller owns the clock and passes ``dt``.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
 
 from fxt_offboard.base.config import check_fields, field
 from fxt_offboard.base.rotations import (
@@ -44,6 +45,7 @@ from fxt_offboard.base.rotations import (
 )
 
 __all__ = [
+    "PX4_ATTITUDE_DEFAULTS",
     "PositionGains",
     "AttitudeGains",
     "AttitudeController",
@@ -62,19 +64,32 @@ NAN = float("nan")
 
 
 # ------------------------------------------------------------------------------------------ gains
+PX4_ATTITUDE_DEFAULTS: Mapping[str, float] = MappingProxyType({
+    # PX4 v1.14 src/modules/mc_att_control/mc_att_control_params.c
+    "MC_ROLL_P": 6.5, "MC_PITCH_P": 6.5, "MC_YAW_P": 2.8, "MC_YAW_WEIGHT": 0.4,
+    "MC_ROLLRATE_MAX": 220.0, "MC_PITCHRATE_MAX": 220.0, "MC_YAWRATE_MAX": 200.0,  # deg/s
+})
+"""PX4's defaults of the attitude loop's parameters, the one copy: :class:`AttitudeGains` and the
+SITL's parameter table (:mod:`sitl.autopilot.param_table`) read theirs from it."""
+_ATT = PX4_ATTITUDE_DEFAULTS
+
+
 @dataclass(frozen=True)
 class AttitudeGains:
-    """PX4 ``MC_ROLL_P``, ``MC_PITCH_P``, ``MC_YAW_P``, ``MC_YAW_WEIGHT`` and the rate limits.
+    """PX4 ``MC_ROLL_P``, ``MC_PITCH_P``, ``MC_YAW_P``, ``MC_YAW_WEIGHT`` and the rate limits
+    (defaults :data:`PX4_ATTITUDE_DEFAULTS`).
 
-    ``yaw_rate_max`` is much lower than PX4's 200 deg/s: the paper airframe has ~0.18 N m of yaw
-    torque at hover (PX4's auto modes use MPC_YAWRAUTO_MAX = 45 deg/s for the same reason).
+    The default yaw rate limit is much lower than PX4's 200 deg/s: the paper airframe has ~0.18 N m
+    of yaw torque at hover (PX4's auto modes use MPC_YAWRAUTO_MAX = 45 deg/s for the same reason).
     """
 
-    p: V3 = field((6.5, 6.5, 2.8), unit="1/s", doc="rad/s of rate setpoint per rad of error (roll, pitch, yaw)",
-                  length=3, min=0.0, max=100.0)
-    yaw_weight: float = field(0.4, doc="yaw share of the attitude error (tilt prioritized, MC_YAW_WEIGHT)",
+    p: V3 = field((_ATT["MC_ROLL_P"], _ATT["MC_PITCH_P"], _ATT["MC_YAW_P"]), unit="1/s",
+                  doc="rad/s of rate setpoint per rad of error (roll, pitch, yaw)", length=3, min=0.0, max=100.0)
+    yaw_weight: float = field(_ATT["MC_YAW_WEIGHT"],
+                              doc="yaw share of the attitude error (tilt prioritized, MC_YAW_WEIGHT)",
                               gt=0.0, max=1.0)
-    rate_max: V3 = field((math.radians(220.0), math.radians(220.0), math.radians(60.0)), unit="rad/s",
+    rate_max: V3 = field((math.radians(_ATT["MC_ROLLRATE_MAX"]), math.radians(_ATT["MC_PITCHRATE_MAX"]),
+                          math.radians(60.0)), unit="rad/s",
                          doc="body-rate setpoint limits (MC_ROLLRATE_MAX, MC_PITCHRATE_MAX, yaw)",
                          length=3, gt=0.0, max=100.0)
 
