@@ -1,5 +1,7 @@
-"""Control allocation for the "+" quadrotor of docs/design.md §1 item 4: (T, tau_b) -> rotor speeds, the
-exact inverse of (2.3)/(2.5), with yaw-first desaturation (docs/design.md §8).
+"""Control allocation for the rotor layout :data:`fxt_offboard.base.airframe.PLUS` (the "+" quadrotor
+of docs/design.md §1 item 4): (T, tau_b) -> rotor speeds, the exact inverse of (2.3)/(2.5)
+(:func:`fxt_offboard.base.airframe.rotor_wrench`), with yaw-first desaturation (docs/design.md §8).
+Which rotor serves which axis comes from the layout's rotor indices (``ROLL_POS`` ... ``CCW_B``).
 """
 
 from __future__ import annotations
@@ -8,6 +10,7 @@ import math
 
 import numpy as np
 
+from fxt_offboard.base.airframe import CW_A, CW_B, PITCH_NEG, PITCH_POS, ROLL_NEG, ROLL_POS, rotor_wrench
 from fxt_offboard.base.compiled import jitable
 
 __all__ = ["Allocator", "Allocation", "allocate"]
@@ -40,7 +43,10 @@ def allocate(l, rho, rho_bar, lo2, hi2, thrust, tx, ty, tz, om):
     """Inverse mixer with rotor limits (docs/design.md §8); rotor speeds into ``om``.
 
     ``s0 = T/(4 rho)``, ``s1 = tau_phi/(2 l rho)``, ``s2 = tau_theta/(2 l rho)``, ``s3 = tau_psi/(4 rho_bar)``;
-    ``Om1^2 = s0 - s2 + s3``, ``Om2^2 = s0 - s1 - s3``, ``Om3^2 = s0 + s2 + s3``, ``Om4^2 = s0 + s1 - s3``.
+    ``Om^2 = s0 +- s1 + s3`` for the rotors on +-y_b (roll) and ``s0 +- s2`` for those on -+x_b
+    (pitch), ``+ s3`` for a clockwise rotor, ``- s3`` for a counter-clockwise one: with
+    :data:`~fxt_offboard.base.airframe.PLUS`, ``Om1^2 = s0 - s2 + s3``, ``Om2^2 = s0 - s1 - s3``,
+    ``Om3^2 = s0 + s2 + s3``, ``Om4^2 = s0 + s1 - s3``.
     Yaw authority is sacrificed first (|s3| shrunk to keep every Om_i^2 in range), then each Om_i^2
     is clipped. Returns the applied thrust and torques recomputed from the clipped speeds, whether
     anything was limited, and False when an input was not a number.
@@ -49,24 +55,26 @@ def allocate(l, rho, rho_bar, lo2, hi2, thrust, tx, ty, tz, om):
     s1 = tx / (2.0 * l * rho)
     s2 = ty / (2.0 * l * rho)
     s3 = tz / (4.0 * rho_bar)
-    b0, b1, b2, b3 = s0 - s2, s0 - s1, s0 + s2, s0 + s1
+    # the yaw-free part of each rotor's Om^2, in om until it is clipped
+    om[PITCH_NEG], om[ROLL_NEG], om[PITCH_POS], om[ROLL_POS] = s0 - s2, s0 - s1, s0 + s2, s0 + s1
     sat = False
-    # admissible interval for s3 from each rotor (signs +, -, +, -)
+    # admissible interval for s3 from each rotor (+ s3 for the clockwise ones, - s3 for the others)
     lo_s3, hi_s3 = -math.inf, math.inf
-    lo_s3, hi_s3 = max(lo_s3, lo2 - b0), min(hi_s3, hi2 - b0)
-    lo_s3, hi_s3 = max(lo_s3, b1 - hi2), min(hi_s3, b1 - lo2)
-    lo_s3, hi_s3 = max(lo_s3, lo2 - b2), min(hi_s3, hi2 - b2)
-    lo_s3, hi_s3 = max(lo_s3, b3 - hi2), min(hi_s3, b3 - lo2)
+    for i in range(4):
+        b = om[i]
+        if i == CW_A or i == CW_B:
+            lo_s3, hi_s3 = max(lo_s3, lo2 - b), min(hi_s3, hi2 - b)
+        else:
+            lo_s3, hi_s3 = max(lo_s3, b - hi2), min(hi_s3, b - lo2)
     if s3 > 0.0 and s3 > hi_s3:
         s3 = max(hi_s3, 0.0)
         sat = True
     elif s3 < 0.0 and s3 < lo_s3:
         s3 = min(lo_s3, 0.0)
         sat = True
-    sq = (b0 + s3, b1 - s3, b2 + s3, b3 - s3)
     ok = True
     for i in range(4):
-        v = sq[i]
+        v = om[i] + s3 if i == CW_A or i == CW_B else om[i] - s3
         if v < lo2:
             v = lo2
             sat = True
@@ -87,9 +95,8 @@ def allocate(l, rho, rho_bar, lo2, hi2, thrust, tx, ty, tz, om):
 @jitable
 def wrench(l, rho, rho_bar, q0, q1, q2, q3):
     """Thrust and body torques of squared rotor speeds ``q_i = Om_i^2``, (2.3) and (2.5) of the
-    nominal model, "+" layout."""
-    lr = l * rho
-    return rho * (q0 + q1 + q2 + q3), lr * (q3 - q1), lr * (q2 - q0), rho_bar * (q0 - q1 + q2 - q3)
+    nominal model (:func:`fxt_offboard.base.airframe.rotor_wrench`, arm length ``l``)."""
+    return rotor_wrench(l * rho, rho, rho_bar, q0, q1, q2, q3)
 
 
 class Allocator:

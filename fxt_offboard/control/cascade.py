@@ -21,6 +21,7 @@ import math
 
 import numpy as np
 
+from fxt_offboard.base.airframe import spin_sum
 from fxt_offboard.base.compiled import A1, compiled, jitable
 from fxt_offboard.base.rotations import angle_trig, thrust_axis, w_inv_mul, w_mul, wrap_pi
 from fxt_offboard.control.allocation import allocate, wrench
@@ -293,7 +294,7 @@ def _tick(cp, cs, inp, out, err):
                                              tau_b[0], tau_b[1], tau_b[2], om)
     if not ok:
         err[0] = 1.0
-    om_r = -om[0] + om[1] - om[2] + om[3]
+    om_r = spin_sum(om[0], om[1], om[2], om[3])
     cs[CS_OM_R] = om_r
 
     # --- observer updates with the applied inputs (docs/design.md §7.1, §11 step 7); with
@@ -303,7 +304,7 @@ def _tick(cp, cs, inp, out, err):
         m0, m1, m2, m3 = inp[IN_ROTOR], inp[IN_ROTOR + 1], inp[IN_ROTOR + 2], inp[IN_ROTOR + 3]
         if math.isfinite(m0 + m1 + m2 + m3):
             t_obs, w0, w1, w2 = wrench(cp[CP_L], cp[CP_RHO], cp[CP_RHOBAR], m0 * m0, m1 * m1, m2 * m2, m3 * m3)
-            q_obs, om_r_obs = (w0, w1, w2), -m0 + m1 - m2 + m3
+            q_obs, om_r_obs = (w0, w1, w2), spin_sum(m0, m1, m2, m3)
     r13, r23, r33 = thrust_axis(tr, psi)
     ta = t_obs / m
     trans_model = (ta * r13, ta * r23, ta * r33 - g)

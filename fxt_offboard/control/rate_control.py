@@ -29,6 +29,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import MappingProxyType
 
+from fxt_offboard.base.airframe import PLUS
 from fxt_offboard.base.config import check_fields, field
 
 __all__ = ["RateGains", "RateController", "PX4_RATE_DEFAULTS", "RATE_AXES", "default_rate_gains",
@@ -95,12 +96,20 @@ def default_rate_gains() -> RateGains:
 
 
 def torque_authority(arm_length: float, thrust_coeff: float, drag_coeff: float, omega_max: float) -> V3:
-    """Torque [N m] of a full-scale normalized torque, "+" layout (docs/design.md §1 item 4): roll
-    and pitch, one rotor of the axis at omega_max and its opposite stopped (l rho Omega_max^2); yaw,
-    the two rotors of one spin direction at omega_max and the other two stopped (2 kappa Omega_max^2)."""
+    """Torque [N m] of a full-scale normalized torque per body axis, from the rotor layout's
+    geometry (:data:`fxt_offboard.base.airframe.PLUS`, docs/design.md §1 item 4): every rotor that
+    pushes the axis the positive way at omega_max, the others stopped. For the "+" layout, roll and
+    pitch: one rotor of the axis at omega_max and its opposite stopped (l rho Omega_max^2); yaw: the
+    two rotors of one spin direction at omega_max and the other two stopped (2 kappa Omega_max^2)."""
     w2 = omega_max * omega_max
-    rp = arm_length * thrust_coeff * w2
-    return (rp, rp, 2.0 * drag_coeff * w2)
+    per_rotor = PLUS.wrench_coefficients(arm_length, thrust_coeff, drag_coeff)
+    out = [0.0, 0.0, 0.0]
+    for k in range(3):
+        for c in per_rotor:
+            if c[1 + k] > 0.0:
+                out[k] += c[1 + k]
+        out[k] *= w2
+    return (out[0], out[1], out[2])
 
 
 class RateController:

@@ -12,6 +12,10 @@ Layouts (index constants below):
 * disturbance table ``dist``: one row per additive component (constant, step or sinusoid; force in
   the inertial frame [N] or moment about the body axes [N m]);
 * state ``x``: pos_enu[3], vel_enu[3], q_wxyz[4], omega_flu[3], rotor_omega[4].
+
+Rotor i is the airframe's rotor i of the layout :data:`fxt_offboard.base.airframe.PLUS`: the rotor
+wrench and the gyroscopic speed sum are that module's :func:`~fxt_offboard.base.airframe.rotor_wrench`
+and :func:`~fxt_offboard.base.airframe.spin_sum`, the ones the controllers' allocation uses.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ import math
 
 import numpy as np
 
+from fxt_offboard.base.airframe import rotor_wrench, spin_sum
 from fxt_offboard.base.compiled import A1, A2, compiled, jitable
 from fxt_offboard.base.rotations import angle_trig, body_from_world, euler_acceleration, euler_zyx_from_quat, world_from_body
 
@@ -91,10 +96,9 @@ def disturbance_at(dist, t, grid):
 
 @jitable
 def thrust_torque(pp, o0, o1, o2, o3):
-    """Rotor speeds -> (T [N], tau_x, tau_y, tau_z [N m]) by (2.3) and (2.5), "+" layout."""
-    s1, s2, s3, s4 = o0 * o0, o1 * o1, o2 * o2, o3 * o3
-    lr = pp[PP_LRHO]
-    return (pp[PP_RHO] * (s1 + s2 + s3 + s4), lr * (s4 - s2), lr * (s3 - s1), pp[PP_RHOBAR] * (s1 - s2 + s3 - s4))
+    """Rotor speeds -> (T [N], tau_x, tau_y, tau_z [N m]) by (2.3) and (2.5), the airframe's
+    layout (:func:`fxt_offboard.base.airframe.rotor_wrench`)."""
+    return rotor_wrench(pp[PP_LRHO], pp[PP_RHO], pp[PP_RHOBAR], o0 * o0, o1 * o1, o2 * o2, o3 * o3)
 
 
 @jitable
@@ -157,7 +161,7 @@ def _full(pp, x, cmd, d, out):
         o0, o1, o2, o3 = cmd[0], cmd[1], cmd[2], cmd[3]
         out[13] = out[14] = out[15] = out[16] = 0.0
     thrust, tx, ty, tz = thrust_torque(pp, o0, o1, o2, o3)
-    _rigid(pp, x, thrust, tx, ty, tz, -o0 + o1 - o2 + o3, d, out)
+    _rigid(pp, x, thrust, tx, ty, tz, spin_sum(o0, o1, o2, o3), d, out)
 
 
 @jitable
@@ -247,7 +251,7 @@ def advance_impl(pp, dist, t, x, u, h, n):
     g = pp[PP_GRAVITY]
     thrust, tx, ty, tz = thrust_torque(pp, cmd[0], cmd[1], cmd[2], cmd[3])
     tm = thrust * inv_m
-    hq = pp[PP_JR] * (-cmd[0] + cmd[1] - cmd[2] + cmd[3])
+    hq = pp[PP_JR] * spin_sum(cmd[0], cmd[1], cmd[2], cmd[3])
     hh = 0.5 * h
     h6 = h / 6.0
     hh6 = h * h6
