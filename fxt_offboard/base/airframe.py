@@ -3,7 +3,7 @@
 
 The rotor layout is the one place a reader finds where the rotors sit and which way they turn.
 Everything that turns rotor speeds into a wrench or back takes it from here: the plant's compiled
-core (:mod:`sitl.plant.kernels`) and the controllers' allocation (:mod:`fxt_offboard.control.allocation`)
+core (:mod:`fxt_offboard.plant.kernels`) and the controllers' allocation (:mod:`fxt_offboard.control.allocation`)
 through :func:`rotor_wrench`, :func:`spin_sum` and the rotor indices below, the rate loop's full-scale
 torque (:func:`fxt_offboard.control.rate_control.torque_authority`) from the geometry itself.
 

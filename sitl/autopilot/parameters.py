@@ -35,7 +35,8 @@ from sitl.autopilot.param_table import (
     airframe_defaults,
 )
 from sitl.autopilot.position_control import AttitudeGains, PositionController, PositionGains
-from fxt_offboard.control.rate_control import RateController, RateGains, torque_authority
+from fxt_offboard.control.rate_control import (PX4_RATE_DEFAULTS, RATE_AXES, RateController, RateGains,
+                                               rate_gains_from_params, torque_authority)
 
 __all__ = ["ParamSpec", "ParamError", "ParamStore", "PARAM_SPECS", "OBL_ACT_LAND", "OBL_ACT_HOLD", "rate_gains_from",
            "attitude_gains_from", "position_gains_from", "apply_params", "rate_controller_for", "ParamProtocol",
@@ -43,7 +44,6 @@ __all__ = ["ParamSpec", "ParamError", "ParamStore", "PARAM_SPECS", "OBL_ACT_LAND
 
 log = logging.getLogger(__name__)
 
-_AXES = (("ROLL", "RR"), ("PITCH", "PR"), ("YAW", "YR"))
 # a parameter list streams at most this many PARAM_VALUEs per link and service call (PX4 sends up to
 # 20 per pass of its mavlink loop on a UDP link, 3 on a serial radio) ...
 LIST_PER_SERVICE = 20
@@ -134,18 +134,15 @@ class ParamStore:
 
 
 # ---------------------------------------------------------------------------- parameters -> gains
-def rate_gains_from(params: ParamStore, base: RateGains | None = None) -> RateGains:
-    """The rate loop of MC_*RATE_P/I/D/FF times MC_*RATE_K, MC_*R_INT_LIM and IMU_DGYRO_CUTOFF."""
-    def per_axis(term: str) -> tuple[float, float, float]:
-        return tuple(params[f"MC_{a}RATE_K"] * params[f"MC_{a}RATE_{term}"] for a, _ in _AXES)
-    return RateGains(p=per_axis("P"), i=per_axis("I"), d=per_axis("D"), ff=per_axis("FF"),
-                     int_lim=tuple(params[f"MC_{s}_INT_LIM"] for _, s in _AXES),
-                     d_cutoff=params["IMU_DGYRO_CUTOFF"])
+def rate_gains_from(params: ParamStore) -> RateGains:
+    """The rate loop of MC_*RATE_P/I/D/FF times MC_*RATE_K, MC_*R_INT_LIM and IMU_DGYRO_CUTOFF
+    (:func:`~fxt_offboard.control.rate_control.rate_gains_from_params`, as the offboard reads them)."""
+    return rate_gains_from_params({name: params[name] for name in PX4_RATE_DEFAULTS})
 
 
 def attitude_gains_from(params: ParamStore) -> AttitudeGains:
     """MC_ROLL_P, MC_PITCH_P, MC_YAW_P, MC_YAW_WEIGHT and the rate limits MC_*RATE_MAX [deg/s]."""
-    lim = tuple(max(math.radians(params[f"MC_{a}RATE_MAX"]), 1e-3) for a, _ in _AXES)
+    lim = tuple(max(math.radians(params[f"MC_{a}RATE_MAX"]), 1e-3) for a, _ in RATE_AXES)
     return AttitudeGains(p=(params["MC_ROLL_P"], params["MC_PITCH_P"], params["MC_YAW_P"]),
                          yaw_weight=max(params["MC_YAW_WEIGHT"], 1e-3), rate_max=lim)
 

@@ -16,7 +16,7 @@ from fxt_offboard.base.airframe import PLUS, RotorLayout, load_airframe
 from fxt_offboard.base.config import ConfigError
 from fxt_offboard.control.allocation import Allocator, wrench
 from fxt_offboard.control.rate_control import torque_authority
-from sitl.plant.dynamics import QuadrotorPlant
+from fxt_offboard.plant.dynamics import QuadrotorPlant
 
 ROTORS = range(len(PLUS.spins))
 
