@@ -16,6 +16,8 @@ parameter lists the flood's requests got streamed.
 from __future__ import annotations
 
 import argparse
+import contextlib
+import itertools
 import multiprocessing as mp
 import socket
 import threading
@@ -68,10 +70,8 @@ def _flooder(targets, rate: float, n_ports: int, seconds: float, bind_ports, go)
         due = int((now - t0) * rate)
         while sent < due:
             s = socks[sent % len(socks)]
-            try:
+            with contextlib.suppress(OSError):
                 s.sendto(frames[sent % len(frames)], targets[sent % len(targets)])
-            except OSError:
-                pass
             sent += 1
         time.sleep(0.0005)
     print(f"flooder: {sent} datagrams in {time.perf_counter() - t0:.1f} s "
@@ -106,7 +106,7 @@ def _serve(srv: SitlServer, baseline_s: float, flood_s: float, go, rss: list[flo
 
 
 def _report(label: str, stamps: list[float], dt: float) -> dict:
-    periods = [b - a for a, b in zip(stamps, stamps[1:])]
+    periods = [b - a for a, b in itertools.pairwise(stamps)]
     j = period_jitter(periods, dt)
     print(f"{label}: {j['n']} ticks, mean period {j['mean_ms']:.3f} ms, p99 |error| {j['p99_dev_ms']:.3f} ms, "
           f"max {j['max_dev_ms']:.3f} ms")
@@ -119,7 +119,8 @@ def main() -> None:
     ap.add_argument("--ports", type=int, default=64, help="source ports of the flood")
     ap.add_argument("--seconds", type=float, default=60.0, help="flood duration [s]")
     ap.add_argument("--baseline-seconds", type=float, default=5.0, help="undisturbed serving first [s]")
-    ap.add_argument("--signed", action="store_true", help="the SITL requires signing (bad signatures then cost a check)")
+    ap.add_argument("--signed", action="store_true",
+                    help="the SITL requires signing (bad signatures then cost a check)")
     ap.add_argument("--from-partner", action="store_true", help="flood from the adopted partners' own ports")
     args = ap.parse_args()
 

@@ -126,7 +126,8 @@ def lockstep(tree: Path, env: dict, label: str, outputs: list[str]) -> None:
                 walls[name] = time.perf_counter() - t0
                 r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
                 cpus[name] = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
-        print(f"   --output {output:6s}: {walls['fast']:6.2f} s ({100.0 / walls['fast']:5.1f}x, cpu {cpus['fast']:5.2f} s)"
+        print(f"   --output {output:6s}: {walls['fast']:6.2f} s ({100.0 / walls['fast']:5.1f}x, "
+              f"cpu {cpus['fast']:5.2f} s)"
               f"   {label}: {walls['python']:6.2f} s ({100.0 / walls['python']:4.1f}x, cpu {cpus['python']:5.2f} s)"
               f"   speed-up {walls['python'] / walls['fast']:4.1f}x")
 
@@ -153,7 +154,8 @@ def cold_compile() -> None:
         t0 = time.perf_counter()
         _run_py(ROOT, {"NUMBA_CACHE_DIR": d}, ["-c", _COLD])
         warm = time.perf_counter() - t0
-    print(f"   {n} cores with signatures in one process: {float(cores):5.1f} s; then the first batch: {float(group):5.1f} s; "
+    print(f"   {n} cores with signatures in one process: {float(cores):5.1f} s; "
+          f"then the first batch: {float(group):5.1f} s; "
           f"a later process loads them all from the cache: {warm:4.1f} s (interpreter start included)")
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()

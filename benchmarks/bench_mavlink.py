@@ -19,15 +19,14 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fxt_offboard.control.gains import load_profile
-from fxt_offboard.mavlink.codec import FastMessage, check_v2, frame_v2
 from fxt_offboard.analysis.flight_from_tlog import flight_from_tlog
 from fxt_offboard.analysis.metrics import period_jitter
-from fxt_offboard.mission import load_mission
-from fxt_offboard.offboard.flight import FlyOptions
 from fxt_offboard.cli.run import run_both
+from fxt_offboard.control.gains import load_profile
+from fxt_offboard.mavlink.codec import FastMessage, check_v2, frame_v2
 from fxt_offboard.mavlink.transport import free_udp_ports
-from fxt_offboard.offboard.flight import fly_mission
+from fxt_offboard.mission import load_mission
+from fxt_offboard.offboard.flight import FlyOptions, fly_mission
 from fxt_offboard.sim.simulate import simulate
 
 ROOT = Path(__file__).resolve().parents[1]

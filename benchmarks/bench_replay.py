@@ -23,9 +23,9 @@ from pymavlink import mavutil
 
 from fxt_offboard.analysis.flight_from_tlog import flight_from_tlog
 from fxt_offboard.analysis.metrics import compute_metrics
-from fxt_offboard.mission import load_mission
 from fxt_offboard.cli.run import run_both
 from fxt_offboard.mavlink.tlog import TlogWriter, read_tlog
+from fxt_offboard.mission import load_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 

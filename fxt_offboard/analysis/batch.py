@@ -58,7 +58,7 @@ class Run:
     profile_name: str | None = None
     tags: Mapping[str, Any] = field(default_factory=dict)
 
-    def varied(self, overrides: Mapping[str, Any], **tags: Any) -> "Run":
+    def varied(self, overrides: Mapping[str, Any], **tags: Any) -> Run:
         """This run with dotted keys changed: ``mission.<key>`` or ``profile.<key>`` (see
         :func:`fxt_offboard.base.config.replaced`); ``tags`` are added to the run's tags."""
         mission, profile = {}, {}

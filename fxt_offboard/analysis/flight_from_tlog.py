@@ -35,9 +35,8 @@ from typing import Any
 
 import numpy as np
 
-from fxt_offboard.base.rotations import euler_zyx_from_quat, world_from_body_array
 from fxt_offboard.base.frames import enu_from_ned, flu_from_frd, q_enu_flu_from_ned_frd
-from fxt_offboard.sim.flightlog import LOG_FIELDS, FlightLog, FlightMeta
+from fxt_offboard.base.rotations import euler_zyx_from_quat, world_from_body_array
 from fxt_offboard.mavlink.layouts import (
     AUTOPILOT_ID,
     FXT_ARRAY_NAME,
@@ -50,6 +49,7 @@ from fxt_offboard.mavlink.layouts import (
     parse_meta_pairs,
 )
 from fxt_offboard.mavlink.tlog import TlogContents, read_tlog
+from fxt_offboard.sim.flightlog import LOG_FIELDS, FlightLog, FlightMeta
 
 __all__ = ["flight_from_tlog", "meta_pairs", "parse_meta_texts"]
 

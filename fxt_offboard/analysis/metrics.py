@@ -22,7 +22,8 @@ from __future__ import annotations
 
 import logging
 import math
-from typing import Any, Protocol, Sequence
+from collections.abc import Sequence
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -118,7 +119,7 @@ def moving_mean(t: np.ndarray, y: np.ndarray, width: float) -> np.ndarray:
         return y.copy()
     lo = np.searchsorted(t, t - 0.5 * width, side="left")
     hi = np.searchsorted(t, t + 0.5 * width, side="right")
-    cs = np.concatenate([np.zeros((1,) + y.shape[1:]), np.cumsum(y, axis=0)], axis=0)
+    cs = np.concatenate([np.zeros((1, *y.shape[1:])), np.cumsum(y, axis=0)], axis=0)
     cnt = (hi - lo).astype(float)
     if y.ndim > 1:
         cnt = cnt[:, None]
@@ -282,9 +283,9 @@ def _no_convergence(onset: float | None, until: float | None, names: Sequence[st
     return {
         "onset_s": _f(onset),
         "until_s": _f(until),
-        "amplitude": {n: None for n in names},
-        "convergence_s": {n: None for n in names},
-        "convergence_s_bands": {key: {n: None for n in names} for key, _ in CONVERGENCE_BANDS},
+        "amplitude": dict.fromkeys(names),
+        "convergence_s": dict.fromkeys(names),
+        "convergence_s_bands": {key: dict.fromkeys(names) for key, _ in CONVERGENCE_BANDS},
     }
 
 
@@ -350,7 +351,7 @@ def _observer_one(flog: FlightLog, kind: str, window: tuple[float, float],
     err = d_hat - d_true
     t0, t1 = window
     m = (t >= t0) & (t < t1) & np.all(np.isfinite(err), axis=1)
-    rel: dict[str, float | None] = {n: None for n in names}
+    rel: dict[str, float | None] = dict.fromkeys(names)
     rel["all"] = None
     if np.any(m):
         ms_err = np.mean(np.square(err[m]), axis=0)

@@ -88,7 +88,7 @@ def _iso(t: float | None) -> str | None:
     if t is None or not math.isfinite(t):
         return None
     try:
-        return _dt.datetime.fromtimestamp(t, tz=_dt.timezone.utc).isoformat().replace("+00:00", "Z")
+        return _dt.datetime.fromtimestamp(t, tz=_dt.UTC).isoformat().replace("+00:00", "Z")
     except (OverflowError, OSError, ValueError):
         return None
 
@@ -118,7 +118,7 @@ def _mode_strings(hb: dict[str, np.ndarray]) -> list[str]:
         msg = mavlink.MAVLink_heartbeat_message(typ, ap, base, custom, 0, 3)
         try:
             names.append(str(mavutil.mode_string_v10(msg)))
-        except Exception:  # pymavlink's mode tables are best effort  # noqa: BLE001
+        except Exception:  # pymavlink's mode tables are best effort
             log.debug("mode_string_v10 failed for %s", (typ, ap, base, custom), exc_info=True)
             names.append(f"Mode({custom})")
     inv = np.asarray(inv).reshape(-1)

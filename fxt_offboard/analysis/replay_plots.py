@@ -225,7 +225,7 @@ def _plot_outputs(contents: TlogContents, t0: int, marks: ModeMarks, path: Path)
 
 def _plot_setpoints(contents: TlogContents, t0: int, marks: ModeMarks, path: Path) -> Path | None:
     panels: list[tuple[str, list[tuple[str, np.ndarray, np.ndarray]]]] = []
-    for msg, what in (("ATTITUDE_TARGET", "attitude target"), ("SET_ATTITUDE_TARGET", "SET_ATTITUDE_TARGET")):
+    for msg, _what in (("ATTITUDE_TARGET", "attitude target"), ("SET_ATTITUDE_TARGET", "SET_ATTITUDE_TARGET")):
         srcs = _by_source(contents, msg)
         if not srcs:
             continue

@@ -11,8 +11,9 @@ import json
 import logging
 import math
 import platform
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -172,9 +173,10 @@ def metrics_rows(results: Mapping[str, Mapping[str, Any]],
 
     Columns (those of docs/paper_steps-paper.md): RMSE over t >= t_from x/y/z/yaw [m, rad]; RMSE and max
     |error| in the window; IAE over t >= t_from [m s, rad s]; 2 % settling time [s] per axis combined over the steps by
-    ``step_stat`` (:data:`STEP_STATS`), ``*`` when a step never settled; largest overshoot [%]; rotor RMS deviation from hover [rad/s] / mean |dOmega/dt|
-    [rad/s^2] / saturated ticks [%]; observer relative RMS error in the window (trans/rot, all axes);
-    slowest-axis 20 % convergence time (trans/rot) [s] with the T_ob bound; wall time [s] and
+    ``step_stat`` (:data:`STEP_STATS`), ``*`` when a step never settled; largest overshoot [%];
+    rotor RMS deviation from hover [rad/s] / mean |dOmega/dt| [rad/s^2] / saturated ticks [%]; observer
+    relative RMS error in the window (trans/rot, all axes); slowest-axis 20 % convergence time
+    (trans/rot) [s] with the T_ob bound; wall time [s] and
     real-time factor.
     """
     if step_stat not in STEP_STATS:

@@ -165,7 +165,7 @@ def _bundled_match(mname: str, tick_us: np.ndarray, logged: np.ndarray) -> Missi
         return None
     try:
         cand = load_mission(mname)
-    except Exception as exc:  # noqa: BLE001 (a broken mission file only costs the precision)
+    except Exception as exc:  # noqa: BLE001 -- a broken mission file only costs the precision
         log.debug("bundled mission %s not loadable: %s", mname, exc)
         return None
     if np.array_equal(mission_refs(cand, tick_us).astype(np.float32), logged, equal_nan=True):

@@ -16,9 +16,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from fxt_offboard.analysis.metrics import AXES
+from fxt_offboard.analysis.report import MISSING, NEVER, STEP_STATS, metrics_table, settling_cells, worst_convergence
 from fxt_offboard.mission import Mission, PaperForceSpec, SinusoidSpec
-from fxt_offboard.analysis.report import (MISSING, NEVER, STEP_STATS, metrics_table, settling_cells,
-                                          worst_convergence)
 
 __all__ = ["DEFAULT_WIDTH", "format_table", "compact_table", "table_notes", "legend", "Group",
            "incomplete_flights", "periodic_disturbance", "RESULTS_DOC"]
@@ -284,7 +283,7 @@ def format_table(results: Mapping[str, Mapping[str, Any]], *, wide: bool = False
     if wide:
         body = metrics_table(results, step_stat=step_stat)
         if any((m.get("run") or {}).get("completed") is False for m in results.values()):
-            marked = {n: m for n, m in zip(_names(results), results.values())}
+            marked = dict(zip(_names(results), results.values()))
             body = metrics_table(marked, step_stat=step_stat)
         text = body + legend(results, width=max(width, 160))
     else:

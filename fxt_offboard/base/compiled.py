@@ -174,7 +174,7 @@ class Compiled:
         path = self.lock_path()
         try:
             path.parent.mkdir(exist_ok=True)
-            f = open(path, "a")
+            f = open(path, "a")  # noqa: SIM115 -- opened in the try for its OSError, closed by the with below
         except OSError as exc:  # an unwritable temporary folder: compile unlocked, as before
             _LOG.debug("compiling %s without a lock (%s)", self, exc)
             yield

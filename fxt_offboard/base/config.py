@@ -154,7 +154,8 @@ def _number(v: Any, meta: Mapping[str, Any], source: str, key: str, want_int: bo
         try:
             v = float(v)
         except OverflowError:
-            raise ConfigError(source, key, _describe(meta, "a finite number"), "an integer too large for a float") from None
+            raise ConfigError(source, key, _describe(meta, "a finite number"),
+                              "an integer too large for a float") from None
         if not math.isfinite(v):
             raise ConfigError(source, key, _describe(meta, "a finite number"), v)
     _check_range(v, meta, source, key, base)
@@ -237,7 +238,8 @@ def _path(key: str, source: str) -> list[str | int]:
     for part in key.split("."):
         m = _PATH_PART.match(part)
         if m is None:
-            raise ConfigError(source, key, "a dotted key such as 'scenario.mass_scale' or 'scenario.disturbances[0].scale'",
+            raise ConfigError(source, key,
+                              "a dotted key such as 'scenario.mass_scale' or 'scenario.disturbances[0].scale'",
                               "malformed key")
         parts.append(m.group(1))
         parts.extend(int(i) for i in re.findall(r"\[(\d+)\]", m.group(2)))
@@ -264,7 +266,7 @@ def _replace_at(obj: Any, path: list[str | int], value: Any, source: str, key: s
             raise ConfigError(source, key, "an index into an array of tables", head)
         if not 0 <= head < len(obj):
             raise ConfigError(source, key, f"an index below {len(obj)}", head)
-        return obj[:head] + (_replace_at(obj[head], rest, value, source, key),) + obj[head + 1:]
+        return (*obj[:head], _replace_at(obj[head], rest, value, source, key), *obj[head + 1:])
     if not dataclasses.is_dataclass(obj) or isinstance(obj, type):
         raise ConfigError(source, key, "a key of a table", head)
     fields = {f.name: f for f in dataclasses.fields(obj) if f.init}

@@ -12,11 +12,11 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pyarrow as pa  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+import pyarrow as pa
 
-from fxt_offboard.campaign.summary import column  # noqa: E402
+from fxt_offboard.campaign.summary import column
 
 __all__ = ["campaign_plots"]
 

@@ -5,9 +5,9 @@ Columns: ``run`` (index), ``scenario``, ``controller``, ``profile``; each set ke
 flown, else empty), ``flown_s``, ``invalid_ticks``; the metrics of
 :func:`~fxt_offboard.analysis.metrics.compute_metrics` flattened with ``_`` (``rmse_window_x``,
 ``effort_saturation_frac``, ...), per reference step aggregated over the steps (``settling_s_x``:
-the longest, ``overshoot_pct_x``: the largest, ``settled_x``: every step settled), and for the first step of the position as a whole
-(``step_size_pos``, the norm of its x, y, z sizes; ``settling_s_pos``, the last axis to settle;
-``overshoot_pct_pos``, the largest axis overshoot).
+the longest, ``overshoot_pct_x``: the largest, ``settled_x``: every step settled), and for the
+first step of the position as a whole (``step_size_pos``, the norm of its x, y, z sizes;
+``settling_s_pos``, the last axis to settle; ``overshoot_pct_pos``, the largest axis overshoot).
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ _SKIP = ("controller", "profile", "params", "timing", "steps", "run")
 
 def _num(v: Any) -> float | None:
     """A number as a float; None (a null in the table) for no value or NaN."""
-    if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) or (
+    if (isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)) or (
             isinstance(v, float) and math.isinf(v)):
         return float(v)
     return None
@@ -77,9 +77,7 @@ def _values(spec: RunSpec) -> dict[str, Any]:
         if isinstance(v, (list, tuple)):
             for i, x in enumerate(v):
                 out[f"{key}[{i}]"] = _num(x)
-        elif isinstance(v, str):
-            out[key] = v
-        elif isinstance(v, bool):
+        elif isinstance(v, (str, bool)):
             out[key] = v
         elif key.endswith(".seed"):
             out[key] = int(v)

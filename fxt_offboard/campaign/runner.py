@@ -162,7 +162,8 @@ def run_campaign(camp: Campaign, out: Path, scheduler: str | None = None, worker
             dashboard = getattr(client, "dashboard_link", None)
             if dashboard and on_dashboard is not None:
                 on_dashboard(dashboard)
-            futures = {client.submit(fly_specs, camp, parts[i], pure=False, retries=3, key=f"batch-{i}-{camp.digest[:12]}"): i
+            futures = {client.submit(fly_specs, camp, parts[i], pure=False, retries=3,
+                                     key=f"batch-{i}-{camp.digest[:12]}"): i
                        for i in todo}
             for fut in as_completed(futures):
                 i = futures[fut]

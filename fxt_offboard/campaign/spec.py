@@ -246,7 +246,7 @@ def load_campaign(path: str | Path) -> Campaign:
     if not isinstance(top, Mapping):
         raise ConfigError(source, "campaign", "a [campaign] table", top if top is not None else "missing key")
     header = from_table(_Header, {k: v for k, v in top.items() if k not in ("grid", "sample")}, source, "campaign")
-    check_keys(top, {f for f in _Header.__dataclass_fields__} | {"grid", "sample"}, source, "campaign")
+    check_keys(top, set(_Header.__dataclass_fields__) | {"grid", "sample"}, source, "campaign")
     grids, samples = [], []
     seen: dict[str, str] = {}
     for kind, cls, out in (("grid", GridAxis, grids), ("sample", SampleAxis, samples)):
@@ -259,7 +259,7 @@ def load_campaign(path: str | Path) -> Campaign:
             if (getattr(ax, "keys", None) is None) == (ax.key is None):
                 raise ConfigError(source, f"{prefix}.key", "a key (or, in a grid, keys)", "both or neither")
             for k in axis_keys(ax):
-                if not (k.startswith("mission.") or k.startswith("profile.")):
+                if not k.startswith(("mission.", "profile.")):
                     raise ConfigError(source, f"{prefix}.key", "a key under 'mission.' or 'profile.'", k)
                 if k in seen:
                     raise ConfigError(source, f"{prefix}.key", f"a key not already set by {seen[k]}", k)

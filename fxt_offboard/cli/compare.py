@@ -8,8 +8,15 @@ import sys
 from pathlib import Path
 
 from fxt_offboard.analysis import study
-from fxt_offboard.cli.common import (Progress, add_command, add_table_option, command_line, controllers,
-                                     load_mission_arg, output_dir)
+from fxt_offboard.cli.common import (
+    Progress,
+    add_command,
+    add_table_option,
+    command_line,
+    controllers,
+    load_mission_arg,
+    output_dir,
+)
 from fxt_offboard.control.gains import load_profile
 
 __all__ = ["add_parser", "run"]
@@ -24,7 +31,8 @@ def add_parser(sub) -> None:
                                    "constant_disturbance)")
     s.add_argument("--profile", default="recommended", help="gain profile: paper, recommended, or a TOML path")
     s.add_argument("--controller", metavar="NAMES", default="all",
-                   help="afxtdobc, esobc, ftbc, bc, a comma list, all (the four), or your own (module:attr, file.py:attr)")
+                   help="afxtdobc, esobc, ftbc, bc, a comma list, all (the four), or your own "
+                        "(module:attr, file.py:attr)")
     s.add_argument("--out", type=Path, metavar="DIR", help="report folder (default: report/MISSION-PROFILE)")
     s.add_argument("--control-rate", type=float, metavar="HZ", help="override the mission's control rate [Hz]")
     s.add_argument("--no-plots", action="store_true", help="tables only")

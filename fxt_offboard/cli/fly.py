@@ -12,8 +12,17 @@ from pathlib import Path
 from fxt_offboard.analysis.metrics import period_jitter
 from fxt_offboard.analysis.study import score_tlog
 from fxt_offboard.base.config import ConfigError
-from fxt_offboard.cli.common import (Progress, UserError, add_command, add_table_option, controllers, default_tlog,
-                                     load_mission_arg, output_file, signing_key)
+from fxt_offboard.cli.common import (
+    Progress,
+    UserError,
+    add_command,
+    add_table_option,
+    controllers,
+    default_tlog,
+    load_mission_arg,
+    output_file,
+    signing_key,
+)
 from fxt_offboard.control.gains import load_profile
 from fxt_offboard.mavlink.ports import udp_port_holder
 from fxt_offboard.mavlink.transport import endpoint_from_url
@@ -36,7 +45,8 @@ def add_flight_options(s) -> None:
                                              "(default: runs/MISSION-CONTROLLER-TIME.tlog; fxt run: next to --json "
                                              "when given)")
     s.add_argument("--realtime", action="store_true", help="real-time clock instead of lockstep")
-    s.add_argument("--signing-key", type=Path, metavar="FILE", help="MAVLink 2 signing: key file (32 bytes or a passphrase)")
+    s.add_argument("--signing-key", type=Path, metavar="FILE",
+                   help="MAVLink 2 signing: key file (32 bytes or a passphrase)")
     s.add_argument("--no-delay-comp", action="store_true",
                    help="real time: do not predict the state over the link's round trip (motors: the rotor "
                         "commands in flight; rates: the rate setpoints through a model of the autopilot's rate "

@@ -12,8 +12,14 @@ from fxt_offboard.analysis import replay
 from fxt_offboard.analysis.flight_from_tlog import flight_from_tlog
 from fxt_offboard.analysis.metrics import compute_metrics
 from fxt_offboard.analysis.replay_csv import export_csv, export_named_arrays
-from fxt_offboard.analysis.replay_ulog import UlogError, export_ulog_csv, format_ulog_summary, is_ulog, read_ulog, \
-    summarize_ulog
+from fxt_offboard.analysis.replay_ulog import (
+    UlogError,
+    export_ulog_csv,
+    format_ulog_summary,
+    is_ulog,
+    read_ulog,
+    summarize_ulog,
+)
 from fxt_offboard.analysis.rerun import rerun
 from fxt_offboard.analysis.restream import restream_to_url
 from fxt_offboard.analysis.results import Results, run_block
@@ -39,8 +45,9 @@ def add_parser(sub) -> None:
     s.add_argument("--csv", type=Path, metavar="DIR", help="write one CSV table per message type into this folder (our "
                                             "flights: also the internals with named columns)")
     s.add_argument("--json", type=Path, metavar="FILE", help="our flights: write the metrics as JSON")
-    s.add_argument("--mission", metavar="MISSION", help="our flights: the mission file for the metric windows (default: the bundled "
-                                     "mission of that name)")
+    s.add_argument("--mission", metavar="MISSION",
+                   help="our flights: the mission file for the metric windows (default: the bundled mission of that "
+                        "name)")
     s.add_argument("--to", metavar="URL", help="re-stream the log to a MAVLink client: udpout:HOST:PORT")
     s.add_argument("--speed", default="1", help="re-stream speed: 1 (as recorded), N times faster, or max")
     s.add_argument("--rerun", action="store_true", help="our flights: feed the logged states into a controller "

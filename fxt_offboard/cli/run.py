@@ -15,8 +15,16 @@ from pathlib import Path
 from fxt_offboard.analysis.results import Results
 from fxt_offboard.analysis.study import score_tlog
 from fxt_offboard.base.config import ConfigError
-from fxt_offboard.cli.common import (UserError, add_command, command_line, controllers, default_tlog, load_mission_arg,
-                                     output_file, signing_key)
+from fxt_offboard.cli.common import (
+    UserError,
+    add_command,
+    command_line,
+    controllers,
+    default_tlog,
+    load_mission_arg,
+    output_file,
+    signing_key,
+)
 from fxt_offboard.cli.fly import add_flight_options
 from fxt_offboard.mavlink.linkfault import FaultRelay, LinkFaults
 from fxt_offboard.mavlink.transport import free_udp_ports

@@ -8,8 +8,17 @@ import sys
 from pathlib import Path
 
 from fxt_offboard.analysis.study import simulate
-from fxt_offboard.cli.common import (Progress, UserError, add_command, add_table_option, command_line, controllers,
-                                     load_mission_arg, output_dir, output_file)
+from fxt_offboard.cli.common import (
+    Progress,
+    UserError,
+    add_command,
+    add_table_option,
+    command_line,
+    controllers,
+    load_mission_arg,
+    output_dir,
+    output_file,
+)
 from fxt_offboard.control.gains import load_profile
 
 __all__ = ["add_parser", "run", "write_outputs"]
@@ -22,11 +31,13 @@ def add_parser(sub) -> None:
     s.add_argument("mission", help="mission TOML file, or a bundled name (paper_steps, hover, step_z, "
                                    "constant_disturbance)")
     s.add_argument("--controller", metavar="NAMES", default="all",
-                   help="afxtdobc, esobc, ftbc, bc, a comma list, all (the four), or your own (module:attr, file.py:attr)")
+                   help="afxtdobc, esobc, ftbc, bc, a comma list, all (the four), or your own "
+                        "(module:attr, file.py:attr)")
     s.add_argument("--profile", default="recommended", help="gain profile: paper, recommended, or a TOML path")
     s.add_argument("--json", type=Path, metavar="FILE", help="write the metrics as JSON (docs/json-schema.md)")
     s.add_argument("--plot", type=Path, metavar="DIR", help="write PNG figures into this folder")
-    s.add_argument("--csv", type=Path, metavar="DIR", help="write each controller's per-tick flight log as CSV into this folder")
+    s.add_argument("--csv", type=Path, metavar="DIR",
+                   help="write each controller's per-tick flight log as CSV into this folder")
     s.add_argument("--parquet", type=Path, metavar="DIR", help="the same as Parquet (needs pyarrow)")
     s.add_argument("--control-rate", type=float, metavar="HZ", help="override the mission's control rate [Hz]")
     add_table_option(s)

@@ -41,7 +41,8 @@ def add_parser(sub) -> None:
     s.add_argument("--gcs-remote-port", type=int, default=14550, help="GCS link: where to send first")
     s.add_argument("--no-gcs", action="store_true", help="no GCS link")
     s.add_argument("--duration", type=float, help="stop after this much simulated time [s]")
-    s.add_argument("--signing-key", type=Path, metavar="FILE", help="MAVLink 2 signing: key file (32 bytes or a passphrase)")
+    s.add_argument("--signing-key", type=Path, metavar="FILE",
+                   help="MAVLink 2 signing: key file (32 bytes or a passphrase)")
     s.add_argument("--allow-sysid", type=int, action="append",
                    help="also obey commands from this system id (default: 1, 245, 255)")
     s.add_argument("--log-dir", type=Path, metavar="DIR", default=LOG_DIR,

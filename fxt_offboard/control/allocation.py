@@ -36,7 +36,7 @@ class Allocation(tuple):
 
 
 @jitable
-def allocate(l, rho, rho_bar, lo2, hi2, thrust, tx, ty, tz, om):
+def allocate(l, rho, rho_bar, lo2, hi2, thrust, tx, ty, tz, om):  # noqa: E741 -- l: the arm length of (2.3)
     """Inverse mixer with rotor limits (docs/design.md §8); rotor speeds into ``om``.
 
     ``s0 = T/(4 rho)``, ``s1 = tau_phi/(2 l rho)``, ``s2 = tau_theta/(2 l rho)``, ``s3 = tau_psi/(4 rho_bar)``;
@@ -73,7 +73,7 @@ def allocate(l, rho, rho_bar, lo2, hi2, thrust, tx, ty, tz, om):
         elif v > hi2:
             v = hi2
             sat = True
-        elif not v == v:  # NaN never leaves the allocator
+        elif v != v:  # NaN never leaves the allocator
             ok = False
             v = lo2
         om[i] = v
@@ -85,7 +85,7 @@ def allocate(l, rho, rho_bar, lo2, hi2, thrust, tx, ty, tz, om):
 
 
 @jitable
-def wrench(l, rho, rho_bar, q0, q1, q2, q3):
+def wrench(l, rho, rho_bar, q0, q1, q2, q3):  # noqa: E741 -- l: the arm length of (2.3)
     """Thrust and body torques of squared rotor speeds ``q_i = Om_i^2``, (2.3) and (2.5) of the
     nominal model, "+" layout."""
     lr = l * rho

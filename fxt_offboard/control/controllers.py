@@ -125,7 +125,8 @@ def controller_params(name: str, airframe: Airframe, profile: Profile) -> tuple[
     cp[C.CP_MASS], cp[C.CP_GRAVITY], cp[C.CP_JR] = af.mass, af.gravity, af.rotor_inertia
     cp[C.CP_J0:C.CP_J0 + 3] = af.inertia
     cp[C.CP_L], cp[C.CP_RHO], cp[C.CP_RHOBAR] = af.arm_length, af.thrust_coeff, af.drag_coeff
-    cp[C.CP_LO2], cp[C.CP_HI2], cp[C.CP_HOVER] = af.omega_min * af.omega_min, af.omega_max * af.omega_max, af.hover_omega
+    cp[C.CP_LO2], cp[C.CP_HI2] = af.omega_min * af.omega_min, af.omega_max * af.omega_max
+    cp[C.CP_HOVER] = af.hover_omega
     cp[C.CP_PSI_MEAS], cp[C.CP_CORIOLIS], cp[C.CP_GYRO] = c.use_psi_meas, c.coriolis, c.gyro_comp
     cp[C.CP_CLAMP] = c.filt_disc == "clamp"
     cp[C.CP_MEAS_ROTOR] = c.observer_rotors == "measured"

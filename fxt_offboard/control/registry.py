@@ -58,8 +58,9 @@ def is_spec(name: str) -> bool:
 
 
 def controller_names(arg: str, builtins: tuple[str, ...]) -> list[str]:
-    """A ``--controller`` argument as names: ``all`` is the ``builtins`` (``CONTROLLERS``); otherwise a comma list, built-in
-    names case-insensitive, the others (registered names, specs) as given and checked to resolve.
+    """A ``--controller`` argument as names: ``all`` is the ``builtins`` (``CONTROLLERS``);
+    otherwise a comma list, built-in names case-insensitive, the others (registered names, specs) as
+    given and checked to resolve.
 
     Raises:
         ValueError: an empty list or a name that resolves to nothing.

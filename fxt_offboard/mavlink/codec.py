@@ -42,16 +42,16 @@ def crc16(data: bytes, crc: int = 0xFFFF) -> int:
 class WireMessage:
     """A message decoded by the fast path, with the attributes and accessors of pymavlink's."""
 
-    __slots__ = ("_sys", "_comp", "__dict__")
+    __slots__ = ("__dict__", "_comp", "_sys")
     _type = ""
 
     def get_type(self) -> str:
         return self._type
 
-    def get_srcSystem(self) -> int:  # noqa: N802 (pymavlink's name)
+    def get_srcSystem(self) -> int:
         return self._sys
 
-    def get_srcComponent(self) -> int:  # noqa: N802
+    def get_srcComponent(self) -> int:
         return self._comp
 
 
@@ -78,7 +78,7 @@ class FastMessage:
         self._spec = tuple(spec)
 
     @classmethod
-    def from_class(cls, mav_cls) -> "FastMessage":
+    def from_class(cls, mav_cls) -> FastMessage:
         """The layout of a pymavlink message class."""
         types = dict(zip(mav_cls.fieldnames, mav_cls.fieldtypes))
         fields = []

@@ -14,6 +14,7 @@ repeatable. Datagrams keep their order only as far as their delays do, as on a r
 
 from __future__ import annotations
 
+import contextlib
 import heapq
 import logging
 import random
@@ -110,17 +111,15 @@ class FaultRelay:
             now = self.clock.now()
             while self._queue and self._queue[0][0] <= now:
                 _, _, out, data, dest = heapq.heappop(self._queue)
-                try:
+                with contextlib.suppress(OSError):  # nobody listening yet: lost, like any datagram
                     out.sendto(data, dest)
-                except OSError:
-                    pass  # nobody listening yet: lost, like any datagram
             timeout = 0.05 if not self._queue else max(0.0, self._queue[0][0] - now)
             r, _, _ = select.select(socks, [], [], min(timeout, 0.05))
             now = self.clock.now()
             for s in r:
                 while True:
                     try:
-                        data, addr = s.recvfrom(65535)
+                        data, _addr = s.recvfrom(65535)
                     except BlockingIOError:
                         break
                     except OSError:
@@ -132,7 +131,7 @@ class FaultRelay:
                         self.stats.forwarded["up"] += 1
                         self._schedule(now, self.side_a, data, self.autopilot_addr, "up")
 
-    def start(self) -> "FaultRelay":
+    def start(self) -> FaultRelay:
         self._thread = threading.Thread(target=self._pump, name="fault-relay", daemon=True)
         self._thread.start()
         return self

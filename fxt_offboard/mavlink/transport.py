@@ -38,8 +38,8 @@ class UdpEndpoint:
     Like PX4's MAVLink UDP link, it sends to ``remote`` until the first datagram arrives and then
     adopts the sender's address as its partner (``adopt=True``). Unlike a naive "answer the last
     sender", another address is adopted only after the partner has been silent for ``readopt_s``
-    (of ``clock``, wall time by default): a stranger spraying datagrams at the port cannot steal the link from a live peer,
-    while a restarted peer on a new port takes over. Loopback by default.
+    (of ``clock``, wall time by default): a stranger spraying datagrams at the port cannot steal
+    the link from a live peer, while a restarted peer on a new port takes over. Loopback by default.
 
     Once a partner is adopted, datagrams from any other address are dropped here and counted
     (``strangers``): they never reach the parser, so a second process on the host cannot inject
@@ -208,7 +208,7 @@ class MemoryPipe:
         self.sent = 0
 
     @classmethod
-    def pair(cls) -> tuple["MemoryPipe", "MemoryPipe"]:
+    def pair(cls) -> tuple[MemoryPipe, MemoryPipe]:
         a, b = cls(), cls()
         a.other, b.other = b, a
         return a, b

@@ -1,6 +1,6 @@
 """A mission's truth model: the plant it flies (airframe, inertia scale, motor lag, disturbances),
-its initial state and what its sensors add (noise, delay). The in-process simulator and the SITL build their plant here, so both fly
-exactly the same physics."""
+its initial state and what its sensors add (noise, delay). The in-process simulator and the SITL
+build their plant here, so both fly exactly the same physics."""
 
 from __future__ import annotations
 

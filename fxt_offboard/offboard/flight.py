@@ -39,16 +39,16 @@ from fxt_offboard.mavlink.layouts import (
     state_from_odometry,
     tick_internals,
 )
-from fxt_offboard.mavlink.px4 import AutoSub, Main
+from fxt_offboard.mavlink.px4 import Main
 from fxt_offboard.mavlink.tlog import TlogWriter
 from fxt_offboard.mavlink.transport import endpoint_from_url, spin_readable
 from fxt_offboard.mission import Mission
 from fxt_offboard.mission.scenario import disturbance_onsets
 from fxt_offboard.offboard.client import OffboardClient
 from fxt_offboard.offboard.pilot import PilotWatch, TakenOver
-from fxt_offboard.offboard.realtime import StaleState, StateGuard, realtime_priority
 from fxt_offboard.offboard.predictor import DelayPredictor
 from fxt_offboard.offboard.rate_model import RATE_PARAMS, RateLoopGains, RateLoopModel
+from fxt_offboard.offboard.realtime import StaleState, StateGuard, realtime_priority
 
 __all__ = ["OffboardFlight", "FlyOptions", "FlightOutcome", "FlightError", "Phase", "fly_mission", "TLOG_FLUSH_S",
            "TakenOver"]

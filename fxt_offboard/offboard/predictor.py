@@ -25,9 +25,9 @@ import bisect
 import math
 from collections import deque
 
-from fxt_offboard.control.controllers import VehicleState
 from fxt_offboard.base.airframe import Airframe
 from fxt_offboard.base.rotations import euler_zyx_from_quat
+from fxt_offboard.control.controllers import VehicleState
 from fxt_offboard.offboard.rate_model import RateLoopModel
 from sitl.plant.dynamics import QuadrotorPlant
 

@@ -54,7 +54,7 @@ class RateLoopGains:
     d_cutoff: float
 
     @classmethod
-    def from_params(cls, params: Mapping[str, float]) -> "RateLoopGains":
+    def from_params(cls, params: Mapping[str, float]) -> RateLoopGains:
         """From the autopilot's parameter values (PX4's defaults for the missing ones)."""
         def v(name: str) -> float:
             x = params.get(name)

@@ -76,7 +76,5 @@ def realtime_priority(priority: int):
         yield
     finally:
         if old is not None:
-            try:
+            with contextlib.suppress(OSError):
                 os.sched_setscheduler(0, old[0], old[1])
-            except OSError:
-                pass

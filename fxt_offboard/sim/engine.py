@@ -12,8 +12,8 @@ One tick (docs/design.md §11, §13), the same whichever path runs it:
 
 :func:`fly_ticks` runs ticks ``k0..k1`` of one run entirely compiled (:func:`fly`, which
 :func:`fxt_offboard.sim.parallel.fly_group` runs for many runs at once); :func:`measure_tick` and
-:func:`record_tick` are the two halves around a controller stepped from Python. The log row layout is :data:`LOG_SLICES` (the order of
-:data:`~fxt_offboard.sim.flightlog.LOG_FIELDS`).
+:func:`record_tick` are the two halves around a controller stepped from Python. The log row layout
+is :data:`LOG_SLICES` (the order of :data:`~fxt_offboard.sim.flightlog.LOG_FIELDS`).
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
 from fxt_offboard.base.compiled import A1, A2, compiled, jitable
 from fxt_offboard.base.rotations import euler_zyx_from_quat
 from fxt_offboard.control import cascade as C

@@ -7,9 +7,8 @@ paper's (inertial z up, body x forward / y left / z up); angles in rad; SI throu
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 from array import array
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -101,7 +100,7 @@ class FlightLog:
         return len(self.t)
 
     @classmethod
-    def from_rows(cls, meta: FlightMeta, rows: dict[str, list]) -> "FlightLog":
+    def from_rows(cls, meta: FlightMeta, rows: dict[str, list]) -> FlightLog:
         """Build from per-field lists of per-tick values."""
         arrays = {}
         for name, (cols, _) in LOG_FIELDS.items():
@@ -112,7 +111,7 @@ class FlightLog:
         return cls(meta=meta, **arrays)
 
     @classmethod
-    def from_buffers(cls, meta: FlightMeta, bufs: "LogBuffers") -> "FlightLog":
+    def from_buffers(cls, meta: FlightMeta, bufs: LogBuffers) -> FlightLog:
         """Build from a :class:`LogBuffers` filled row by row."""
         arrays = {}
         for name, (cols, _) in LOG_FIELDS.items():
@@ -121,7 +120,7 @@ class FlightLog:
         return cls(meta=meta, **arrays)
 
     @classmethod
-    def from_array(cls, meta: FlightMeta, rows: np.ndarray) -> "FlightLog":
+    def from_array(cls, meta: FlightMeta, rows: np.ndarray) -> FlightLog:
         """Build from an (N, width) array of rows laid out field after field in :data:`LOG_FIELDS`
         order (scalars one column); every field gets its own contiguous copy."""
         arrays, c = {}, 0

@@ -22,7 +22,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from fxt_offboard.control import cascade as C
-from fxt_offboard.control.controllers import CascadeController, ControllerStatus, Reference, VehicleState, make_controller
+from fxt_offboard.control.controllers import (
+    CascadeController,
+    ControllerStatus,
+    Reference,
+    VehicleState,
+    make_controller,
+)
 from fxt_offboard.control.gains import Profile
 from fxt_offboard.mission import Mission
 from fxt_offboard.mission.scenario import SensorNoise, build_plant, delay_ticks, disturbance_onsets, initial_plant_state

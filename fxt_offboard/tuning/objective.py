@@ -21,8 +21,8 @@ from dask.distributed import Client, Future, wait
 from fxt_offboard.campaign.runner import fly_specs
 from fxt_offboard.campaign.spec import Campaign, RunSpec, batches, expand
 
-__all__ = ["FAILURE_COST", "SAT_WEIGHT", "RMSE_AXES", "Objective", "run_cost", "run_failed", "objective", "training_specs",
-           "submit_specs", "submit", "score", "evaluate"]
+__all__ = ["FAILURE_COST", "SAT_WEIGHT", "RMSE_AXES", "Objective", "run_cost", "run_failed", "objective",
+           "training_specs", "submit_specs", "submit", "score", "evaluate"]
 
 #: cost of a run that diverged or could not be flown (about 500 times a good run's)
 FAILURE_COST = 10.0

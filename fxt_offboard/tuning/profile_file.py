@@ -70,7 +70,8 @@ def _table(lines: list[str], prefix: str, table: Mapping[str, Any]) -> None:
 def profile_toml(profile: Profile, provenance: Mapping[str, Any]) -> str:
     """The file's text: provenance comments, then every key of ``profile``."""
     lines = [f"# {profile.description}", "# Written by fxt tune (docs/tuning.md); provenance:"]
-    lines.extend(f"#   {k} = {v if isinstance(v, str) else _value(v)}".replace("\n", " ") for k, v in provenance.items())
+    lines.extend(f"#   {k} = {v if isinstance(v, str) else _value(v)}".replace("\n", " ")
+                 for k, v in provenance.items())
     _table(lines, "", to_table(profile))
     return "\n".join(lines) + "\n"
 

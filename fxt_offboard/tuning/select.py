@@ -49,9 +49,9 @@ class Selection:
         c = self.chosen
         others = ", ".join(f"#{x.trial} {x.value:.4g}" + (f" ({x.failures} failed)" if x.failures else "")
                            for x in self.candidates if x is not c)
-        return (f"the best on campaign {self.campaign.name} ({_shown(self.campaign.source)}, sha256 {self.sha256}) of the "
-                f"top {len(self.candidates)} trials by training objective: #{c.trial}, {c.value:.6g} over {c.runs} "
-                f"runs, {c.failures} failed; the others {others or 'none'}")
+        return (f"the best on campaign {self.campaign.name} ({_shown(self.campaign.source)}, sha256 {self.sha256}) "
+                f"of the top {len(self.candidates)} trials by training objective: #{c.trial}, {c.value:.6g} "
+                f"over {c.runs} runs, {c.failures} failed; the others {others or 'none'}")
 
     def as_dict(self) -> dict:
         return {"campaign": self.campaign.name, "source": str(self.campaign.source), "sha256": self.sha256,

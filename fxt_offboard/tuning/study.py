@@ -36,7 +36,8 @@ from fxt_offboard.mission.loader import missions_dir
 from fxt_offboard.tuning.objective import FAILURE_COST, SAT_WEIGHT, objective, run_failed, submit_specs, training_specs
 from fxt_offboard.tuning.schema import SearchSpace
 
-__all__ = ["TuneConfig", "TrialReport", "TuneResult", "open_study", "run_study", "check_storage", "campaign_sha256", "SAMPLERS", "finished_trials"]
+__all__ = ["TuneConfig", "TrialReport", "TuneResult", "open_study", "run_study", "check_storage", "campaign_sha256",
+           "SAMPLERS", "finished_trials"]
 
 log = logging.getLogger(__name__)
 
@@ -141,8 +142,9 @@ def campaign_sha256(camp: Campaign) -> str:
 
 
 def _identity(cfg: TuneConfig) -> dict[str, Any]:
-    return {"controller": cfg.controller, "campaign": cfg.campaign.name, "campaign_sha256": campaign_sha256(cfg.campaign),
-            "params": cfg.space.names(), "objective": {"saturation_weight": SAT_WEIGHT, "failure_cost": FAILURE_COST}}
+    return {"controller": cfg.controller, "campaign": cfg.campaign.name,
+            "campaign_sha256": campaign_sha256(cfg.campaign), "params": cfg.space.names(),
+            "objective": {"saturation_weight": SAT_WEIGHT, "failure_cost": FAILURE_COST}}
 
 
 def finished_trials(study: optuna.Study) -> int:

@@ -1,6 +1,7 @@
 """``fxt tune`` as a library call: run (or resume) the study on a Dask client of the campaign engine,
-choose the gains (the best trial, or the best of the top trials on a validation campaign), then write them as ``tuned-<controller>.toml`` with its provenance, the trials as JSON and
-Optuna's figures (docs/tuning.md)."""
+choose the gains (the best trial, or the best of the top trials on a validation campaign), then
+write them as ``tuned-<controller>.toml`` with its provenance, the trials as JSON and Optuna's figures
+(docs/tuning.md)."""
 
 from __future__ import annotations
 
@@ -15,8 +16,8 @@ import optuna
 from optuna.trial import TrialState
 
 from fxt_offboard.base.config import ConfigError
-from fxt_offboard.campaign.spec import Campaign
 from fxt_offboard.campaign.runner import dask_client
+from fxt_offboard.campaign.spec import Campaign
 from fxt_offboard.control.gains import load_profile
 from fxt_offboard.tuning.objective import FAILURE_COST, SAT_WEIGHT, Objective, evaluate
 from fxt_offboard.tuning.plots import export_plots

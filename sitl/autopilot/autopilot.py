@@ -13,7 +13,6 @@ custom_mode = main << 16 | sub << 24, NED/FRD on the wire.
 from __future__ import annotations
 
 import logging
-import math
 from collections.abc import Callable, Sequence
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -61,7 +60,7 @@ class Link:
 class Counters:
     """What the autopilot received and refused so far (a live view over its links and rooms)."""
 
-    def __init__(self, ap: "Autopilot"):
+    def __init__(self, ap: Autopilot):
         self._ap = ap
 
     @property
@@ -121,7 +120,7 @@ class _Batch:
 
     __slots__ = ("ap",)
 
-    def __init__(self, ap: "Autopilot"):
+    def __init__(self, ap: Autopilot):
         self.ap = ap
 
     def __enter__(self) -> None:
@@ -245,7 +244,7 @@ class Autopilot:
             b.clear()
         b += frame
 
-    def batch(self) -> "_Batch":
+    def batch(self) -> _Batch:
         """A context: frames broadcast inside share datagrams of up to BATCH_BYTES (a system call per
         message saved)."""
         return self._batcher
@@ -298,7 +297,7 @@ class Autopilot:
         for msg in link.receiver.parse(data):
             try:
                 self.handle(link, msg, now)
-            except Exception as exc:  # noqa: BLE001 - any input-triggered failure must stay contained
+            except Exception as exc:  # noqa: BLE001 -- any input-triggered failure must stay contained
                 self.handler_errors += 1
                 log.warning("message %s from %s rejected: %s: %s", msg.get_type(), link.name, type(exc).__name__,
                             exc)

@@ -172,9 +172,8 @@ class Commander:
         nav = self.nav
         if not (main == Main.POSCTL and sub == POSCTL_ORBIT):
             nav.orbit = None
-        if main == Main.AUTO and changed and fresh:
-            if sub == AutoSub.LOITER:
-                nav.hold(v.pos, v.euler[2])
+        if main == Main.AUTO and changed and fresh and sub == AutoSub.LOITER:
+            nav.hold(v.pos, v.euler[2])
         if main == Main.AUTO and changed:
             if sub == AutoSub.LAND:
                 nav.start_land()

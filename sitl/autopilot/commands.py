@@ -43,7 +43,7 @@ class Cmd:
     alt: float
 
     @classmethod
-    def from_message(cls, msg) -> "Cmd":
+    def from_message(cls, msg) -> Cmd:
         if msg.get_type() == "COMMAND_INT":
             p = (msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x), float(msg.y), msg.z)
             glob = msg.frame not in (M.MAV_FRAME_LOCAL_NED, M.MAV_FRAME_BODY_NED, M.MAV_FRAME_LOCAL_OFFSET_NED)

@@ -10,6 +10,7 @@ this flight's log with one warning and a STATUSTEXT; the vehicle flies on.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import math
 from collections.abc import Callable
@@ -108,7 +109,7 @@ class FlightLogger:
         self.store.writing = path
         self._f = f
         self.w = UlogWriter(f, us, TOPICS, info, params)
-        self._due = {name: now for name in INTERVALS_S}
+        self._due = dict.fromkeys(INTERVALS_S, now)
         self._seen = {}
         self._t_flush = now
         self._flush(now)
@@ -138,10 +139,8 @@ class FlightLogger:
             self._failed(f"writing {self.path} failed: {exc.strerror or exc}; this flight's log ends here")
             f, self._f = self._f, None
             if f is not None:
-                try:
+                with contextlib.suppress(OSError):
                     f.close()
-                except OSError:
-                    pass
                 self.files.append(self.path)
             self.w = None
 

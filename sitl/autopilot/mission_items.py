@@ -99,8 +99,8 @@ class Item:
     def wire(self) -> tuple:
         """Fields for MISSION_ITEM_INT (x, y as degE7 in global frames)."""
         glob = self.frame != M.MAV_FRAME_LOCAL_NED
-        x = int(round(self.x * 1e7)) if glob and math.isfinite(self.x) else int(self.x * 1e4) if math.isfinite(self.x) else 0
-        y = int(round(self.y * 1e7)) if glob and math.isfinite(self.y) else int(self.y * 1e4) if math.isfinite(self.y) else 0
+        x = (int(round(self.x * 1e7)) if glob else int(self.x * 1e4)) if math.isfinite(self.x) else 0
+        y = (int(round(self.y * 1e7)) if glob else int(self.y * 1e4)) if math.isfinite(self.y) else 0
         return (self.seq, self.frame, self.command, self.current, self.autocontinue, self.param1, self.param2,
                 self.param3, self.param4, x, y, self.z)
 

@@ -23,6 +23,7 @@ from collections.abc import Callable, Iterator
 
 from pymavlink.dialects.v20 import common as mavlink
 
+from fxt_offboard.control.rate_control import RateController, RateGains, torque_authority
 from fxt_offboard.mavlink.budget import Rate, SendBudget
 from fxt_offboard.mavlink.link import Framer
 from fxt_offboard.mavlink.px4 import decode_param_value, encode_param_value
@@ -35,7 +36,6 @@ from sitl.autopilot.param_table import (
     airframe_defaults,
 )
 from sitl.autopilot.position_control import AttitudeGains, PositionController, PositionGains
-from fxt_offboard.control.rate_control import RateController, RateGains, torque_authority
 
 __all__ = ["ParamSpec", "ParamError", "ParamStore", "PARAM_SPECS", "OBL_ACT_LAND", "OBL_ACT_HOLD", "rate_gains_from",
            "attitude_gains_from", "position_gains_from", "apply_params", "rate_controller_for", "ParamProtocol",

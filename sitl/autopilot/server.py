@@ -23,15 +23,15 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from fxt_offboard.base.clock import Clock, RealTimePacer, SimClock, WallClock
+from fxt_offboard.control.rate_control import RateController, default_rate_gains, torque_authority
 from fxt_offboard.mavlink.transport import UdpEndpoint, spin_readable, wait_readable
 from fxt_offboard.mission import Mission
 from fxt_offboard.mission.scenario import build_plant, initial_plant_state
 from sitl.autopilot.autopilot import Autopilot, Link
+from sitl.autopilot.estimator import Estimator
 from sitl.autopilot.log_store import LogStore
 from sitl.autopilot.parameters import ParamStore
 from sitl.autopilot.position_control import AttitudeController, AttitudeGains, PositionController, PositionGains
-from fxt_offboard.control.rate_control import RateController, default_rate_gains, torque_authority
-from sitl.autopilot.estimator import Estimator
 from sitl.autopilot.vehicle import Vehicle
 
 __all__ = ["SitlServer", "TickStats", "build_vehicle", "serve_udp"]

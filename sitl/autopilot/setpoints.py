@@ -1,7 +1,7 @@
 """Offboard setpoint intake (PX4's ``mavlink_receiver`` for SET_ATTITUDE_TARGET,
-SET_ACTUATOR_CONTROL_TARGET, SET_POSITION_TARGET_LOCAL_NED and SET_POSITION_TARGET_GLOBAL_INT): every setpoint is validated and
-converted from NED/FRD into the vehicle's terms before it can reach the rotors; rejected ones are
-counted and announced (at most once a second), never applied.
+SET_ACTUATOR_CONTROL_TARGET, SET_POSITION_TARGET_LOCAL_NED and SET_POSITION_TARGET_GLOBAL_INT):
+every setpoint is validated and converted from NED/FRD into the vehicle's terms before it can
+reach the rotors; rejected ones are counted and announced (at most once a second), never applied.
 
 In lockstep the setpoint also answers a tick: its ``time_usec`` (or ``time_boot_ms``) echoes the
 ODOMETRY it was computed from (docs/mavlink.md). A setpoint answering a slightly older tick than
@@ -18,8 +18,14 @@ from pymavlink.dialects.v20 import common as mavlink
 
 from fxt_offboard.base import frames
 from sitl.autopilot import geo
-from sitl.autopilot.vehicle import AttitudeCommand, MotorsCommand, PositionCommand, RatesCommand, Vehicle, \
-    VehicleCommand
+from sitl.autopilot.vehicle import (
+    AttitudeCommand,
+    MotorsCommand,
+    PositionCommand,
+    RatesCommand,
+    Vehicle,
+    VehicleCommand,
+)
 
 __all__ = ["SetpointIntake", "OffboardSetpoint", "IntakeCounters", "MAX_RATE_SP", "STALE_WINDOW_US"]
 

@@ -134,7 +134,7 @@ class Streams:
     def reset(self) -> None:
         self.intervals_us = {k: int(round(1e6 / hz)) for k, hz in DEFAULT_RATES_HZ.items()
                              if k in self.builders or k not in SITL_ONLY}
-        self.next_due = {k: 0.0 for k in self.intervals_us}
+        self.next_due = dict.fromkeys(self.intervals_us, 0.0)
         self._due_first = 0.0  # the earliest next_due of an active stream (publish skips the scan before it)
         self.pending_once: list[int] = []
         self.last_tick_us: int | None = None

@@ -16,12 +16,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from fxt_offboard.control.allocation import Allocator
 from fxt_offboard.base.rotations import euler_zyx_from_quat, quat_from_euler_zyx
-from sitl.plant.dynamics import QuadrotorPlant
-from sitl.autopilot.position_control import AttitudeController, PositionController
-from sitl.autopilot.estimator import Estimator
+from fxt_offboard.control.allocation import Allocator
 from fxt_offboard.control.rate_control import RateController
+from sitl.autopilot.estimator import Estimator
+from sitl.autopilot.position_control import AttitudeController, PositionController
+from sitl.plant.dynamics import QuadrotorPlant
 
 __all__ = [
     "Vehicle",

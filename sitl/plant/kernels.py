@@ -21,13 +21,20 @@ import math
 import numpy as np
 
 from fxt_offboard.base.compiled import A1, A2, compiled, jitable
-from fxt_offboard.base.rotations import angle_trig, body_from_world, euler_acceleration, euler_zyx_from_quat, world_from_body
+from fxt_offboard.base.rotations import (
+    angle_trig,
+    body_from_world,
+    euler_acceleration,
+    euler_zyx_from_quat,
+    world_from_body,
+)
 
 __all__ = [
     "PP_SIZE", "PP_MASS", "PP_GRAVITY", "PP_JR", "PP_J", "PP_RHO", "PP_LRHO", "PP_RHOBAR", "PP_OMEGA_MIN",
     "PP_OMEGA_MAX", "PP_LAG", "PP_DRAG", "PP_GRID",
     "DIST_COLS", "DIST_NONE", "DIST_CONSTANT", "DIST_STEP", "DIST_SINUSOID",
-    "disturbance_at", "thrust_torque", "clip_rotors", "derivatives", "derivatives_impl", "advance", "advance_impl", "truth", "truth_impl",
+    "disturbance_at", "thrust_torque", "clip_rotors", "derivatives", "derivatives_impl", "advance", "advance_impl",
+    "truth", "truth_impl",
 ]
 
 # plant parameters

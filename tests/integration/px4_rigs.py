@@ -79,7 +79,7 @@ class Sitl:
             cmd += ["--gcs-port", str(self.gcs_port), "--gcs-remote-port", str(self.gcs_remote_port)]
         else:
             cmd.append("--no-gcs")
-        self._out = open(self.log, "wb")
+        self._out = open(self.log, "wb")  # noqa: SIM115 -- the SITL's output while it runs, closed in stop()
         self.proc = subprocess.Popen(cmd, cwd=ROOT, stdout=self._out, stderr=subprocess.STDOUT,
                                      stdin=subprocess.DEVNULL)
 
@@ -98,7 +98,7 @@ def _mavsdk_module():
     for name in ("mavsdk_grpc", "mavsdk"):
         try:
             mod = __import__(name)
-        except Exception:  # noqa: BLE001 (not installed, or a broken install: skip either way)
+        except Exception:  # noqa: BLE001 -- not installed, or a broken install: skip either way
             continue
         if not hasattr(mod, "System"):
             continue  # mavsdk >= 4 is the native binding, not the gRPC API
@@ -120,7 +120,7 @@ class MavsdkRig:
         self.sitl = Sitl(workdir, mission, gcs=False, speed=speed, duration=duration)
         self.grpc_port = free_tcp_port()
         self.server_log = workdir / "mavsdk_server.log"
-        self._out = open(self.server_log, "wb")
+        self._out = open(self.server_log, "wb")  # noqa: SIM115 -- the server's output while it runs, closed in stop()
         self.server = subprocess.Popen(
             [str(server), "-p", str(self.grpc_port), f"udpin://{LOOPBACK}:{self.sitl.remote_port}"],
             stdout=self._out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
@@ -177,8 +177,8 @@ async def _until(stream, pred, timeout: float):
                 return x
     try:
         return await asyncio.wait_for(get(), timeout)
-    except asyncio.TimeoutError:
-        raise AssertionError(f"condition not met within {timeout} s; last: {last[0] if last else None}")
+    except TimeoutError:
+        raise AssertionError(f"condition not met within {timeout} s; last: {last[0] if last else None}") from None
 
 
 class MavproxySession:

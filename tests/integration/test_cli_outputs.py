@@ -195,8 +195,8 @@ def test_the_sitl_says_what_happens_and_fly_prints_its_metrics(tmp_path):
     mission = _hover(tmp_path, 2.0)
     p_sitl, p_off = free_udp_ports(2)
     sitl = subprocess.Popen([*FXT, "sitl", str(mission), "--port", str(p_sitl), "--remote-port", str(p_off),
-                             "--no-gcs", "--log-dir", str(tmp_path / "logs")], cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            stdin=subprocess.DEVNULL)
+                             "--no-gcs", "--log-dir", str(tmp_path / "logs")], cwd=REPO, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
     try:
         fly = _fxt("fly", str(mission), "--connect", f"udpin:127.0.0.1:{p_off}", "--tlog", str(tmp_path / "f.tlog"),
                    "-q", timeout=HANG_S)

@@ -60,7 +60,8 @@ class _Page(html.parser.HTMLParser):
 def report(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("report") / "R"
     r = subprocess.run([sys.executable, "-m", "fxt_offboard.cli", "compare", "missions/paper_steps.toml", "--out",
-                        str(out), "-q"], cwd=REPO, capture_output=True, text=True, timeout=600, stdin=subprocess.DEVNULL)
+                        str(out), "-q"], cwd=REPO, capture_output=True, text=True, timeout=600,
+                       stdin=subprocess.DEVNULL)
     assert r.returncode == 0, r.stderr[-2000:]
     assert f"open {out / 'index.html'}" in r.stdout
     return out

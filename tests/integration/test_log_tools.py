@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 from fxt_offboard.mavlink.tlog import read_tlog
+
 from px4_rigs import ROOT
 
 pytestmark = [pytest.mark.third_party, pytest.mark.slow]

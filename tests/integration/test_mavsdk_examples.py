@@ -11,6 +11,7 @@ has a deadline, after which the example's whole process group (it and its mavsdk
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import signal
@@ -71,10 +72,8 @@ def _run(script: Path, cwd: Path, timeout: float, until: str | None = None) -> t
             if rc is None and (until is None or until not in out.read_text(errors="replace")):
                 pytest.fail(f"{script.name} did not end within {timeout:g} s:\n{tail(out)}")
         finally:
-            try:  # the example and its mavsdk_server, if either is still there
+            with contextlib.suppress(ProcessLookupError):  # the example and its mavsdk_server, if either is still there
                 os.killpg(p.pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
             p.wait()
     return rc, out.read_text(errors="replace"), time.monotonic() - t0
 
@@ -131,7 +130,8 @@ def test_calibration_fails_fast_and_cleanly(sitl, tmp_path):
     rc, out, wall = _run(_prepared("calibration", module, s.remote_port, tmp_path), tmp_path, 60,
                          until="CalibrationError")
     # the SITL refuses calibration at once (its simulated sensors need none): MAVSDK raises
-    assert rc != 0 and "CalibrationError" in out and "COMMAND_DENIED" in out and "Gyroscope calibration finished" not in out, out
+    assert rc != 0 and "CalibrationError" in out and "COMMAND_DENIED" in out, out
+    assert "Gyroscope calibration finished" not in out, out
     assert wall < 30
     s.check_alive()
 

@@ -18,17 +18,15 @@ import pymavlink
 import pytest
 from pymavlink import mavutil
 
+from fxt_offboard.analysis.flight_from_tlog import flight_from_tlog
 from fxt_offboard.control.controllers import make_controller
 from fxt_offboard.control.gains import load_profile
-from fxt_offboard.analysis.flight_from_tlog import flight_from_tlog
+from fxt_offboard.mavlink.px4 import AutoSub, Main
+from fxt_offboard.mavlink.tlog import TlogWriter
+from fxt_offboard.mavlink.transport import MemoryPipe, UdpEndpoint, endpoint_from_url, free_udp_ports
 from fxt_offboard.mission import load_mission
 from fxt_offboard.offboard.client import OffboardClient
-from fxt_offboard.offboard.flight import FlightError, FlightOutcome, FlyOptions, OffboardFlight
-from fxt_offboard.mavlink.px4 import AutoSub, Main
-from fxt_offboard.mavlink.transport import free_udp_ports
-from fxt_offboard.offboard.flight import fly_mission
-from fxt_offboard.mavlink.tlog import TlogWriter
-from fxt_offboard.mavlink.transport import MemoryPipe, UdpEndpoint, endpoint_from_url
+from fxt_offboard.offboard.flight import FlightError, FlightOutcome, FlyOptions, OffboardFlight, fly_mission
 from sitl.autopilot.server import SitlServer
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
@@ -73,7 +71,8 @@ def _fly(tlog: Path, output: str, via_runner: bool = False) -> Flown:
                 ep.close()
         wall = time.perf_counter() - t0
         v = srv.vehicle
-        return Flown(out, tlog, srv.ap.commander.armed, v.on_ground, srv.ap.commander.landed, (srv.ap.commander.main, srv.ap.commander.sub), v.pos,
+        cmdr = srv.ap.commander
+        return Flown(out, tlog, cmdr.armed, v.on_ground, cmdr.landed, (cmdr.main, cmdr.sub), v.pos,
                      srv.ap.counters.setpoints_rejected, wall)
     finally:
         srv.stop()

@@ -173,7 +173,7 @@ def test_goto_orbit_and_return_to_launch(rig):
         end = await _first(drone.telemetry.position())
         return p, radii, end, await _first(drone.telemetry.home())
 
-    p, radii, end, home = rig.run(scenario, timeout=300)
+    _p, radii, end, home = rig.run(scenario, timeout=300)
     assert all(r == pytest.approx(10.0, abs=1.0) for r in radii)
     n, e = north_east_m(end.latitude_deg, end.longitude_deg)
     hn, he = north_east_m(home.latitude_deg, home.longitude_deg)
@@ -269,7 +269,7 @@ def test_geofence_upload_and_the_services_the_sitl_lacks_answer_at_once(rig):
 @pytest.fixture(scope="module")
 def mavproxy(tmp_path_factory) -> Iterator[MavproxySession]:
     try:
-        import MAVProxy  # noqa: F401 (installed?)
+        import MAVProxy  # noqa: F401 -- imported only to see whether it is installed
     except ImportError:
         pytest.skip("MAVProxy (pip install MAVProxy) is not installed")
     exe = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")

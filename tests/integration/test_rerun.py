@@ -17,14 +17,12 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fxt_offboard.control.gains import load_profile
-from fxt_offboard.mission import load_mission, missions_dir
-from fxt_offboard.offboard.flight import FlyOptions
 from fxt_offboard.analysis.rerun import FXT_SIGNALS, RerunReport, rerun
-from fxt_offboard.mavlink.transport import free_udp_ports
-from fxt_offboard.offboard.flight import fly_mission
+from fxt_offboard.control.gains import load_profile
 from fxt_offboard.mavlink.tlog import TlogContents, TlogWriter, read_tlog
-from fxt_offboard.mavlink.transport import UdpEndpoint
+from fxt_offboard.mavlink.transport import UdpEndpoint, free_udp_ports
+from fxt_offboard.mission import load_mission, missions_dir
+from fxt_offboard.offboard.flight import FlyOptions, fly_mission
 from sitl.autopilot.server import SitlServer
 
 pytestmark = pytest.mark.slow  # every test reads the two lockstep flights of a module fixture (seconds)
@@ -290,7 +288,7 @@ def test_a_log_without_our_metadata_is_a_clear_value_error(flights: dict[str, Tl
     bare = _rebuild(flights["motors"], lambda i, fr: None if i in meta else fr)
     assert len(bare) == len(flights["motors"]) - len(meta) > 0
     # When / Then
-    with pytest.raises(ValueError, match="not a tlog of one of our flights.*fxt meta"):
+    with pytest.raises(ValueError, match=r"not a tlog of one of our flights.*fxt meta"):
         rerun(bare)
     # And a foreign log (a ground station's heartbeats) likewise
     mav = mavlink2.MAVLink(None, srcSystem=255, srcComponent=190)
@@ -301,7 +299,7 @@ def test_a_log_without_our_metadata_is_a_clear_value_error(flights: dict[str, Tl
     with pytest.raises(ValueError, match=f"{path.name} is not a tlog of one of our flights"):
         rerun(path)
     # And incomplete metadata names what is missing
-    with pytest.raises(ValueError, match="incomplete flight metadata.*control_dt"):
+    with pytest.raises(ValueError, match=r"incomplete flight metadata.*control_dt"):
         rerun(_with_meta(flights["motors"], "control_dt", None))
 
 
@@ -321,7 +319,7 @@ def test_airframe_parameters_that_disagree_are_warned_about(flights: dict[str, T
 
 def test_a_profile_that_is_not_bundled_must_be_given(flights: dict[str, TlogContents]) -> None:
     c = _with_meta(flights["motors"], "profile", "my_gains")
-    with pytest.raises(ValueError, match="'my_gains'.*pass profile="):
+    with pytest.raises(ValueError, match=r"'my_gains'.*pass profile="):
         rerun(c)
     rep = rerun(c, profile=load_profile("recommended"))
     assert rep.identical and not rep.same_controller  # same gains, another name

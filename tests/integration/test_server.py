@@ -10,21 +10,19 @@ rules are checked on a fake clock in tests/unit/sitl/test_server_pacing.py)."""
 
 from __future__ import annotations
 
+import itertools
 import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-
-from fxt_offboard.mavlink.px4 import decode_param_value
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as M
 
+from fxt_offboard.mavlink.px4 import AutoSub, Main, custom_mode, decode_param_value
+from fxt_offboard.mavlink.transport import UdpEndpoint, free_udp_ports
 from fxt_offboard.mission import load_mission
-from fxt_offboard.mavlink.px4 import AutoSub, Main, custom_mode
-from fxt_offboard.mavlink.transport import free_udp_ports
-from fxt_offboard.mavlink.transport import UdpEndpoint
 from sitl.autopilot.parameters import PARAM_SPECS, ParamStore
 from sitl.autopilot.server import SitlServer
 
@@ -55,7 +53,7 @@ class Served:
     def _run(self) -> None:
         try:
             self.srv.run()
-        except BaseException as exc:  # noqa: BLE001 (reported by the test)
+        except BaseException as exc:  # noqa: BLE001 -- kept for the test to report, whatever it is
             self.errors.append(exc)
 
     @property
@@ -184,7 +182,7 @@ def test_newcomer_commands_are_acknowledged_over_udp(serve):
     # and the ATTITUDE stream slowed to 10 Hz: consecutive time_boot_ms (simulated time, whatever the
     # machine's load) are 100 ms apart (the first one after the ack may still be on the old schedule)
     att = _collect_n(s.conn, "ATTITUDE", 6)
-    gaps = [b.time_boot_ms - a.time_boot_ms for a, b in zip(att[1:], att[2:])]
+    gaps = [b.time_boot_ms - a.time_boot_ms for a, b in itertools.pairwise(att[1:])]
     assert len(gaps) == 4 and all(99 <= g <= 101 for g in gaps), gaps
 
 
@@ -276,7 +274,7 @@ def test_lockstep_advances_exactly_one_control_period_per_echoed_answer(serve):
         assert odo is not None
         times.append(odo.time_usec)
     # and each tick's ODOMETRY is exactly one control period (4 ms) after the previous one
-    assert [b - a for a, b in zip(times, times[1:])] == [DT_US] * 40
+    assert [b - a for a, b in itertools.pairwise(times)] == [DT_US] * 40
     assert srv.stats.ticks == 40
     assert srv.sim_time == 40 * HOVER.control_dt
 

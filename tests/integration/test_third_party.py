@@ -33,11 +33,7 @@ from pathlib import Path
 
 import pytest
 
-# every test here runs a third-party client, and each group's rig (a SITL process and the client's)
-# takes seconds to start
-pytestmark = [pytest.mark.third_party, pytest.mark.slow]
-
-from px4_rigs import (  # noqa: E402 (the shared rigs of the third-party tests)
+from px4_rigs import (  # the shared rigs of the third-party tests
     HOVER,
     LOOPBACK,
     ROOT,
@@ -49,6 +45,10 @@ from px4_rigs import (  # noqa: E402 (the shared rigs of the third-party tests)
     _until,
     tail,
 )
+
+# every test here runs a third-party client, and each group's rig (a SITL process and the client's)
+# takes seconds to start
+pytestmark = [pytest.mark.third_party, pytest.mark.slow]
 
 
 @pytest.fixture(scope="module")
@@ -132,7 +132,7 @@ def test_mavsdk_arms_and_climbs_in_offboard_attitude_rate(mavsdk_rig):
 @pytest.fixture(scope="module")
 def mavproxy(tmp_path_factory) -> Iterator[MavproxySession]:
     try:
-        import MAVProxy  # noqa: F401 (installed?)
+        import MAVProxy  # noqa: F401 -- imported only to see whether it is installed
     except ImportError:
         pytest.skip("MAVProxy (pip install MAVProxy) is not installed")
     exe = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
@@ -221,7 +221,8 @@ def _is_python_script(path: Path) -> bool:
 
 def _mavlogdump() -> list[str]:
     pymavlink = pytest.importorskip("pymavlink")
-    cands = [Path(sys.executable).with_name("mavlogdump.py"), Path(pymavlink.__file__).parent / "tools" / "mavlogdump.py"]
+    cands = [Path(sys.executable).with_name("mavlogdump.py"),
+             Path(pymavlink.__file__).parent / "tools" / "mavlogdump.py"]
     if w := shutil.which("mavlogdump.py"):
         cands.append(Path(w))
     for c in cands:

@@ -27,7 +27,8 @@ def _quick_start() -> list[str]:
 
 def test_ci_runs_exactly_the_readme_test_command():
     install, tests = _quick_start()
-    ci = [ln for ln in (REPO / ".ci" / "run").read_text().splitlines() if ln and not ln.startswith(("#", "set ", "cd "))]
+    ci = [ln for ln in (REPO / ".ci" / "run").read_text().splitlines()
+          if ln and not ln.startswith(("#", "set ", "cd "))]
     assert ci == [tests]
     # and both commands set everything up themselves, in a virtual environment first
     for cmd in (install, tests):

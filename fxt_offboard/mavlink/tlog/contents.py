@@ -14,13 +14,13 @@ from numpy.lib.stride_tricks import sliding_window_view
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from fxt_offboard.mavlink.tlog.format import (
-    MAGIC_V2,
     _EXTRA_ARR,
     _MAX_ID,
     _NAME_TO_ID,
-    SIGNED as _SIGNED,
-    SIG_LEN as _SIG_LEN,
+    MAGIC_V2,
 )
+from fxt_offboard.mavlink.tlog.format import SIG_LEN as _SIG_LEN
+from fxt_offboard.mavlink.tlog.format import SIGNED as _SIGNED
 
 __all__ = ['TlogContents', 'TlogStats']
 

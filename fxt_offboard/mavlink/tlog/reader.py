@@ -13,23 +13,23 @@ from typing import Any
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
+from fxt_offboard.mavlink.tlog.contents import TlogContents, TlogStats, _type_ids
 from fxt_offboard.mavlink.tlog.format import (
+    _CRC_FN,
+    _CRC_T,
+    _CRC_T_LIST,
+    _DEFAULT_MAX_JUMP_S,
+    _EPOCH_MAX_US,
+    _EPOCH_MIN_US,
+    _EXTRA,
+    _EXTRA_ARR,
+    _MAX_ID,
     MAGIC_V1,
     MAGIC_V2,
-    _EXTRA_ARR,
-    _EXTRA,
-    _MAX_ID,
-    _CRC_FN,
-    _CRC_T_LIST,
-    _CRC_T,
-    _DEFAULT_MAX_JUMP_S,
-    _EPOCH_MIN_US,
-    _EPOCH_MAX_US,
-    TS as _TS,
-    SIGNED as _SIGNED,
-    SIG_LEN as _SIG_LEN,
 )
-from fxt_offboard.mavlink.tlog.contents import TlogContents, TlogStats, _type_ids
+from fxt_offboard.mavlink.tlog.format import SIG_LEN as _SIG_LEN
+from fxt_offboard.mavlink.tlog.format import SIGNED as _SIGNED
+from fxt_offboard.mavlink.tlog.format import TS as _TS
 
 __all__ = ['TlogReader', 'read_tlog']
 

@@ -14,12 +14,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-
 from fxt_offboard.mavlink.tlog.format import (
     MAGIC_V1,
     MAGIC_V2,
-    TS as _TS,
 )
+from fxt_offboard.mavlink.tlog.format import TS as _TS
 
 __all__ = ['TlogWriter', 'TlogClosedError']
 
@@ -79,7 +78,7 @@ class TlogWriter:
         self._countdown = self._check_every
         self._disable_on_error = bool(disable_on_error)
         self.error: OSError | None = None  # the write failure that stopped the logging
-        self._fh = open(self.path, "ab" if append else "wb", buffering=0)  # noqa: SIM115 (closed in close())
+        self._fh = open(self.path, "ab" if append else "wb", buffering=0)  # noqa: SIM115 -- held for the writer's life, closed in close()
         self._queue: deque[bytes] = deque()
         self._io_lock = threading.Lock()
         self._closed = False
@@ -211,7 +210,7 @@ class TlogWriter:
             except OSError:
                 log.exception("closing %s on garbage collection failed", self.path)
 
-    def __enter__(self) -> "TlogWriter":
+    def __enter__(self) -> TlogWriter:
         return self
 
     def __exit__(self, *exc: object) -> None:
@@ -222,7 +221,7 @@ class TlogWriter:
         return f"TlogWriter({str(self.path)!r}, {self.frames_written} frames, {state})"
 
 
-def _idle_flusher(ref: "weakref.ReferenceType[TlogWriter]", stop: threading.Event, interval: float) -> None:
+def _idle_flusher(ref: weakref.ReferenceType[TlogWriter], stop: threading.Event, interval: float) -> None:
     """Background loop: flush an idle writer every ``interval`` s (holds no strong reference)."""
     while not stop.wait(interval):
         w = ref()
@@ -236,7 +235,7 @@ def _idle_flusher(ref: "weakref.ReferenceType[TlogWriter]", stop: threading.Even
         del w
 
 
-_OPEN_WRITERS: "weakref.WeakSet[TlogWriter]" = weakref.WeakSet()
+_OPEN_WRITERS: weakref.WeakSet[TlogWriter] = weakref.WeakSet()
 
 
 @atexit.register

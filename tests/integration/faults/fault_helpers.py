@@ -82,7 +82,8 @@ class HostileMix:
         def valid_frames() -> list[bytes]:
             t = rng.randrange(1 << 40)
             return [
-                _pack(own, M.MAVLink_heartbeat_message(M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID, 0, 0, 0, 3)),
+                _pack(own, M.MAVLink_heartbeat_message(M.MAV_TYPE_ONBOARD_CONTROLLER, M.MAV_AUTOPILOT_INVALID,
+                                                       0, 0, 0, 3)),
                 _pack(own, M.MAVLink_set_actuator_control_target_message(t, 0, 1, 1, [0.62] * 4 + [0.0] * 4)),
                 _pack(own, M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0, 21196,
                                                           0, 0, 0, 0, 0)),
@@ -92,7 +93,8 @@ class HostileMix:
         def stranger_frames() -> list[bytes]:
             t = rng.randrange(1 << 40)
             return [
-                _pack(stranger, M.MAVLink_set_actuator_control_target_message(t, 0, 1, 1, [rng.random()] * 4 + [0.0] * 4)),
+                _pack(stranger, M.MAVLink_set_actuator_control_target_message(t, 0, 1, 1,
+                                                                              [rng.random()] * 4 + [0.0] * 4)),
                 _pack(stranger, M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0, 0.0, 21196.0,
                                                                0, 0, 0, 0, 0)),
                 _pack(stranger, M.MAVLink_command_long_message(1, 1, M.MAV_CMD_DO_SET_MODE, 0, 1.0, 4.0, 6.0,
@@ -210,7 +212,7 @@ class Flood:
     def done(self) -> bool:
         return self.t_end is not None
 
-    def start(self) -> "Flood":
+    def start(self) -> Flood:
         self.thread.start()
         return self
 
@@ -341,8 +343,9 @@ class GcsMonitor:
 def popen_fxt(*args: str, log_path: Path | None = None) -> subprocess.Popen:
     """``fxt ARGS`` as a background process (stdout/stderr to ``log_path``'s .out/.err, or pipes)."""
     if log_path is not None:
-        out = open(log_path.with_suffix(".out"), "w")
-        err = open(log_path.with_suffix(".err"), "w")
+        # the child's output files for its whole life (the parent's copies go with the Popen object)
+        out = open(log_path.with_suffix(".out"), "w")  # noqa: SIM115 -- outlives this function, see above
+        err = open(log_path.with_suffix(".err"), "w")  # noqa: SIM115 -- outlives this function, see above
     else:
         out = err = subprocess.PIPE
     return subprocess.Popen([*FXT, *args], cwd=REPO, stdout=out, stderr=err, stdin=subprocess.DEVNULL, text=True)

@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from fault_helpers import MISSIONS
 from fxt_offboard.analysis.flight_from_tlog import flight_from_tlog
 from fxt_offboard.base.clock import FakeClock
 from fxt_offboard.cli import run as run_cli
@@ -31,6 +30,8 @@ from fxt_offboard.offboard.flight import FlightError, FlyOptions, OffboardFlight
 from fxt_offboard.offboard.pilot import TAKEN_OVER_EXIT
 from sitl.autopilot.autopilot import Autopilot
 from sitl.autopilot.server import SitlServer, build_vehicle
+
+from fault_helpers import MISSIONS
 
 STEP_Z = load_mission(MISSIONS / "step_z.toml")
 HOVER = load_mission(MISSIONS / "hover.toml")
@@ -57,7 +58,7 @@ class Rig:
     def url(self) -> str:
         return f"udpin:127.0.0.1:{self.p_off}"
 
-    def __enter__(self) -> "Rig":
+    def __enter__(self) -> Rig:
         self.thread.start()
         return self
 
@@ -124,7 +125,7 @@ def test_a_spoofer_at_the_offboards_port_moves_nothing(tmp_path):
         th.start()
         try:
             # When the mission is flown
-            out, client, strangers = _fly(rig, tlog)
+            out, _client, strangers = _fly(rig, tlog)
         finally:
             stop.set()
             th.join(timeout=5)
@@ -153,7 +154,7 @@ def hold_in_flight(tmp_path_factory):
     tlog = tmp_path_factory.mktemp("takeover") / "held.tlog"
     with Rig() as rig:
         rig.gcs_hold_when(lambda srv: srv.sim_time >= 4.0)
-        out, client, _ = _fly(rig, tlog)
+        out, _client, _ = _fly(rig, tlog)
         t_out = rig.srv.sim_time
         _let_the_sitl_fly_on(rig, 1.0)  # Hold must stand while the vehicle flies on without the offboard
         mode = (rig.srv.ap.commander.main, rig.srv.ap.commander.sub)
@@ -163,7 +164,7 @@ def hold_in_flight(tmp_path_factory):
 
 @pytest.mark.slow
 def test_a_gcs_hold_in_flight_stands_and_the_offboard_lets_go(hold_in_flight):
-    out, tlog, t_out, mode, armed = hold_in_flight
+    out, tlog, _t_out, mode, armed = hold_in_flight
     # Then the flight ended as taken over, naming the new mode, before the mission's end
     assert not out.completed and out.taken_over and "AUTO.LOITER" in out.reason, out
     assert 4.0 <= out.t_end < 5.0
@@ -217,7 +218,7 @@ def test_fxt_run_does_not_score_a_taken_over_flight_as_complete(hold_in_flight, 
 def test_a_stalled_realtime_sitl_drops_the_lost_time_instead_of_replaying_it():
     # Given a real-time SITL on a fake clock
     clock = FakeClock()
-    a, b = MemoryPipe.pair()
+    a, _b = MemoryPipe.pair()
     srv = SitlServer(HOVER, [("offboard", a)], lockstep=False, clock=clock)
     stalled: list[int] = []
 
@@ -333,7 +334,7 @@ def test_a_full_disk_does_not_end_the_flight():
 def test_out_of_range_safety_parameters_are_refused_and_the_value_kept(name, value, kept):
     # Given an autopilot and a GCS
     ap = Autopilot(build_vehicle(HOVER), HOVER.control_dt)
-    a, b = MemoryPipe.pair()
+    a, _b = MemoryPipe.pair()
     link = ap.add_link("gcs", a.send)
     enc = M.MAVLink(None, 255, 190)
     ptype = ap.params.spec(name).mav_type
@@ -346,9 +347,9 @@ def test_out_of_range_safety_parameters_are_refused_and_the_value_kept(name, val
 
 # ----------------------------------------------------------------------------- fxt fly's exit status
 @pytest.mark.parametrize("outcome, status, words", [
-    (dict(completed=False, reason="taken over: the autopilot left OFFBOARD for AUTO.LOITER (a pilot or a ground "
-                                   "station)", taken_over=True), TAKEN_OVER_EXIT, "AUTO.LOITER"),
-    (dict(completed=True, reason="mission complete", tlog_error="No space left on device; 4096 bytes kept"), 2,
+    ({"completed": False, "reason": "taken over: the autopilot left OFFBOARD for AUTO.LOITER (a pilot or a ground "
+                                   "station)", "taken_over": True}, TAKEN_OVER_EXIT, "AUTO.LOITER"),
+    ({"completed": True, "reason": "mission complete", "tlog_error": "No space left on device; 4096 bytes kept"}, 2,
      "No space left on device"),
 ])
 def test_fxt_fly_says_in_one_line_why_it_let_go_or_lost_its_log(outcome, status, words, tmp_path, monkeypatch,

@@ -11,7 +11,6 @@ import struct
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from fault_helpers import MISSIONS
 from fxt_offboard.base.clock import FakeClock
 from fxt_offboard.mavlink.budget import MAX_SOURCES, RequestBudget
 from fxt_offboard.mavlink.codec import crc16
@@ -22,6 +21,8 @@ from fxt_offboard.mission import load_mission
 from fxt_offboard.offboard.client import JUMP_CONFIRM, OffboardClient
 from sitl.autopilot.autopilot import Autopilot
 from sitl.autopilot.server import build_vehicle
+
+from fault_helpers import MISSIONS
 
 pytestmark = pytest.mark.timeout(60)
 
@@ -227,7 +228,7 @@ def test_a_request_flood_is_answered_within_budget_and_the_companion_still_obeye
     for k in range(5000):
         send(enc.command_long_encode(1, 1, M.MAV_CMD_REQUEST_MESSAGE, 0, M.MAVLINK_MSG_ID_HEARTBEAT,
                                      0, 0, 0, 0, 0, 0), k * 2e-5)
-    for k in range(500):
+    for _ in range(500):
         send(enc.param_request_list_encode(1, 1), 0.1)
     # and the parameter lists have streamed for 1 s of clock time
     for k in range(250):

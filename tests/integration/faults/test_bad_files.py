@@ -16,16 +16,15 @@ from pathlib import Path
 
 import pytest
 
-from fault_helpers import MISSIONS, REPO, fxt, stderr_lines
-from fxt_offboard.analysis import replay, replay_csv, replay_plots
+from fxt_offboard.analysis import replay
 from fxt_offboard.control.gains import load_profile
-from fxt_offboard.mission import load_mission
-from fxt_offboard.offboard.flight import FlyOptions
-from fxt_offboard.mavlink.transport import free_udp_ports
-from fxt_offboard.offboard.flight import fly_mission
 from fxt_offboard.mavlink.tlog import read_tlog
-from fxt_offboard.mavlink.transport import UdpEndpoint
+from fxt_offboard.mavlink.transport import UdpEndpoint, free_udp_ports
+from fxt_offboard.mission import load_mission
+from fxt_offboard.offboard.flight import FlyOptions, fly_mission
 from sitl.autopilot.server import SitlServer
+
+from fault_helpers import MISSIONS, REPO, fxt, stderr_lines
 
 HOVER_SRC = (MISSIONS / "hover.toml").read_text()
 PROFILE_SRC = (REPO / "fxt_offboard" / "control" / "profiles" / "recommended.toml").read_text()
@@ -148,7 +147,8 @@ def good_tlog(tmp_path_factory) -> Path:
     th.start()
     tlog = d / "good.tlog"
     try:
-        out = fly_mission(mission, "afxtdobc", load_profile("recommended"), FlyOptions(), f"udpin:127.0.0.1:{p_off}", tlog)
+        out = fly_mission(mission, "afxtdobc", load_profile("recommended"), FlyOptions(), f"udpin:127.0.0.1:{p_off}",
+                          tlog)
     finally:
         srv.stop()
         th.join(timeout=5)

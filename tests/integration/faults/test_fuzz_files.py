@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fault_helpers import MISSIONS
 from fxt_offboard.base.config import ConfigError
 from fxt_offboard.campaign.spec import load_campaign
 from fxt_offboard.cli.common import UserError
@@ -26,6 +25,8 @@ from fxt_offboard.mavlink.transport import UdpEndpoint, free_udp_ports
 from fxt_offboard.mission import load_mission
 from fxt_offboard.offboard.flight import FlyOptions, fly_mission
 from sitl.autopilot.server import SitlServer
+
+from fault_helpers import MISSIONS
 
 pytestmark = pytest.mark.timeout(600)
 
@@ -87,7 +88,7 @@ def _check_file_case(case: int, tmp: Path) -> None:
     except (ConfigError, UserError) as exc:
         msg = str(exc)
         assert msg and "\n" not in msg, (kind, case, msg)
-    except Exception as exc:  # noqa: BLE001 - the finding: anything else is a traceback at the CLI
+    except Exception as exc:
         raise AssertionError(f"{kind} case {case}: {type(exc).__name__}: {exc}\n--- mutated file:\n{mutated}") from exc
 
 
@@ -159,7 +160,7 @@ def _check_tlog_case(case: int, data: bytes, tmp: Path, capsys) -> None:
         rc = main(args)
     except SystemExit as exc:  # argparse only: not expected here
         raise AssertionError(f"tlog case {case}: exit {exc.code}") from exc
-    except Exception as exc:  # noqa: BLE001 - the finding
+    except Exception as exc:
         raise AssertionError(f"tlog case {case} ({' '.join(args[2:])}): {type(exc).__name__}: {exc}") from exc
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("fxt replay:")]
     assert rc in (0, 2, 3, 4), (case, rc)

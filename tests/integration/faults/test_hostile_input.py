@@ -37,21 +37,20 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as M
 
-from fault_helpers import MISSIONS, STRANGER_SYSID, Flood, HostileMix
-from fxt_offboard.control.controllers import make_controller
-from fxt_offboard.control.gains import load_profile
 from fxt_offboard.analysis.flight_from_tlog import flight_from_tlog
 from fxt_offboard.analysis.metrics import compute_metrics
+from fxt_offboard.control.controllers import make_controller
+from fxt_offboard.control.gains import load_profile
+from fxt_offboard.mavlink.px4 import Main
+from fxt_offboard.mavlink.tlog import TlogWriter
+from fxt_offboard.mavlink.transport import MemoryPipe, UdpEndpoint, endpoint_from_url, free_udp_ports
 from fxt_offboard.mission import load_mission
 from fxt_offboard.offboard.client import OffboardClient
-from fxt_offboard.offboard.flight import FlightOutcome, FlyOptions, OffboardFlight
-from fxt_offboard.mavlink.px4 import Main
-from fxt_offboard.mavlink.transport import free_udp_ports
-from fxt_offboard.offboard.flight import fly_mission
-from fxt_offboard.mavlink.tlog import TlogWriter
-from fxt_offboard.mavlink.transport import MemoryPipe, UdpEndpoint, endpoint_from_url
+from fxt_offboard.offboard.flight import FlightOutcome, FlyOptions, OffboardFlight, fly_mission
 from sitl.autopilot.autopilot import Autopilot
 from sitl.autopilot.server import SitlServer, build_vehicle
+
+from fault_helpers import MISSIONS, STRANGER_SYSID, Flood, HostileMix
 
 STEP_Z = load_mission(MISSIONS / "step_z.toml")
 HOVER = load_mission(MISSIONS / "hover.toml")
@@ -78,10 +77,10 @@ class SitlThread:
     def _run(self) -> None:
         try:
             self.srv.run()
-        except BaseException as exc:  # noqa: BLE001 (reported by the test)
+        except BaseException as exc:  # noqa: BLE001 -- kept for the test to report, whatever it is
             self.errors.append(exc)
 
-    def start(self) -> "SitlThread":
+    def start(self) -> SitlThread:
         self.thread.start()
         return self
 
@@ -347,7 +346,7 @@ _STRANGER_HB = _packed(STRANGER_SYSID, 1, M.MAVLink_heartbeat_message(6, 8, 0, 0
 @pytest.mark.parametrize("cut", [1, 6, 11, 20])
 def test_sitl_truncated_frame_does_not_swallow_the_next_command(cut):
     # Given an autopilot, disarmed in Hold, and a datagram holding only the first bytes of a stranger's frame
-    ap, link, peer = _bench(False)
+    ap, link, _peer = _bench(False)
     arm = _packed(255, 190, M.MAVLink_command_long_message(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0,
                                                            1, 0, 0, 0, 0, 0, 0))
     ap.receive(link, _STRANGER_HB[:cut], 0.0)

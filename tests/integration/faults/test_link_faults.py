@@ -20,8 +20,9 @@ from collections.abc import Iterator
 
 import pytest
 
-from fault_helpers import fxt, stderr_lines
 from fxt_offboard.mavlink.linkfault import FaultRelay, LinkFaults
+
+from fault_helpers import fxt, stderr_lines
 
 _IDX = struct.Struct("<I")
 

@@ -24,6 +24,7 @@ Processes are ended by their own handles (SIGINT, then SIGKILL) whatever happens
 
 from __future__ import annotations
 
+import itertools
 import math
 import signal
 import time
@@ -34,11 +35,11 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from fault_helpers import MISSIONS, GcsMonitor, fxt, fxt_time_s, fxt_times_s, popen_fxt, stderr_lines, stop_process
-from fxt_offboard.mavlink.px4 import SIM_EPOCH_US, AutoSub, Main, custom_mode
-from fxt_offboard.mavlink.transport import free_udp_ports
+from fxt_offboard.mavlink.px4 import SIM_EPOCH_US, AutoSub, Main, custom_mode, decode_param_value
 from fxt_offboard.mavlink.tlog import read_tlog
-from fxt_offboard.mavlink.px4 import decode_param_value
+from fxt_offboard.mavlink.transport import free_udp_ports
+
+from fault_helpers import MISSIONS, GcsMonitor, fxt, fxt_time_s, fxt_times_s, popen_fxt, stderr_lines, stop_process
 
 pytestmark = pytest.mark.slow  # three rigs of two processes each, seconds of flight each
 
@@ -73,7 +74,7 @@ class Rig:
     offboards: list = field(default_factory=list)
 
     @classmethod
-    def start(cls, tmp: Path) -> "Rig":
+    def start(cls, tmp: Path) -> Rig:
         p, q, g, h = free_udp_ports(4)
         gcs = GcsMonitor(h)  # listening before the SITL's first datagrams
         mission = _mission(tmp)
@@ -244,7 +245,7 @@ def test_killed_offboard_triggers_hold_failsafe_in_time(hold_kill):
     # When the offboard process is SIGKILLed
     # Then the GCS sees AUTO.LOITER (Hold) with system_status CRITICAL, still armed
     assert k.failsafe is not None, "no CRITICAL heartbeat after the kill"
-    t, hb = k.failsafe
+    _t, hb = k.failsafe
     assert hb.custom_mode == HOLD and hb.base_mode & ARMED
     _assert_failsafe_timing(k)
 
@@ -309,7 +310,7 @@ def test_killed_offboard_with_land_action_lands_and_disarms(land_kill):
     assert k.disarmed is not None, "not disarmed after the failsafe"
     zs = [m.z for t_, m in k.pos_after if t <= t_ <= k.disarmed[0]]
     assert zs[0] < -0.9 and zs[-1] > -0.05
-    assert all(b >= a - 0.02 for a, b in zip(zs, zs[1:]))  # going down (NED z grows), never back up
+    assert all(b >= a - 0.02 for a, b in itertools.pairwise(zs))  # going down (NED z grows), never back up
     print(f"disarmed {k.disarmed[0] - k.t_kill:.2f} s after the kill")
 
 
@@ -338,7 +339,7 @@ def sitl_kill(tmp_path_factory) -> SitlKill:
         rig.sitl.wait(timeout=HANG_S)
         try:
             rc = off.wait(timeout=HANG_S)
-        except Exception:  # noqa: BLE001 (reported as rc None)
+        except Exception:  # noqa: BLE001 -- a process that did not exit, reported as rc None
             rc = None
         t_exit = time.monotonic()
         # every tick the GCS saw was published by the SITL before it died (so after the offboard's

@@ -20,20 +20,19 @@ import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as M
 
-from fault_helpers import MISSIONS, fxt, stderr_lines
+from fxt_offboard.analysis.flight_from_tlog import flight_from_tlog
 from fxt_offboard.control.controllers import make_controller
 from fxt_offboard.control.gains import load_profile
-from fxt_offboard.analysis.flight_from_tlog import flight_from_tlog
-from fxt_offboard.mission import load_mission
-from fxt_offboard.offboard.client import OffboardClient
-from fxt_offboard.offboard.flight import FlightError, FlyOptions, OffboardFlight
 from fxt_offboard.mavlink.px4 import AutoSub, Main
-from fxt_offboard.mavlink.transport import free_udp_ports
-from fxt_offboard.offboard.flight import fly_mission
 from fxt_offboard.mavlink.signing import SigningError, enable_signing, load_key
 from fxt_offboard.mavlink.tlog import read_tlog
-from fxt_offboard.mavlink.transport import MemoryPipe, UdpEndpoint, endpoint_from_url
+from fxt_offboard.mavlink.transport import MemoryPipe, UdpEndpoint, endpoint_from_url, free_udp_ports
+from fxt_offboard.mission import load_mission
+from fxt_offboard.offboard.client import OffboardClient
+from fxt_offboard.offboard.flight import FlightError, FlyOptions, OffboardFlight, fly_mission
 from sitl.autopilot.server import SitlServer
+
+from fault_helpers import MISSIONS, fxt, stderr_lines
 
 HOVER = load_mission(MISSIONS / "hover.toml")
 STEP_Z = load_mission(MISSIONS / "step_z.toml")
@@ -64,14 +63,14 @@ class SignedSitl:
     def url(self) -> str:
         return f"udpin:127.0.0.1:{self.p_client}"
 
-    def start(self) -> "SignedSitl":
+    def start(self) -> SignedSitl:
         self.thread.start()
         return self
 
     def _run(self) -> None:
         try:
             self.srv.run()
-        except BaseException as exc:  # noqa: BLE001
+        except BaseException as exc:  # noqa: BLE001 -- kept for the test to report, whatever it is
             self.errors.append(exc)
 
     @property
@@ -399,7 +398,7 @@ def _fly_dropping_one_answer(tmp_path: Path, key: bytes | None):
 def test_lost_lockstep_answer_is_recovered_by_the_resend_without_signing(tmp_path):
     # Given an unsigned lockstep flight whose answer to the tick at 0.4 s is lost on the link
     # When the SITL says that tick again
-    out, pipe, srv = _fly_dropping_one_answer(tmp_path, None)
+    out, pipe, _srv = _fly_dropping_one_answer(tmp_path, None)
     # Then the offboard's resend answers it and the flight completes
     assert pipe.dropped and out.completed
 

@@ -24,9 +24,10 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from fault_helpers import MISSIONS, GcsMonitor, popen_fxt, stderr_lines, stop_process
 from fxt_offboard.mavlink.px4 import Main, decode_custom_mode
 from fxt_offboard.mavlink.transport import free_udp_ports
+
+from fault_helpers import MISSIONS, GcsMonitor, popen_fxt, stderr_lines, stop_process
 
 pytestmark = [pytest.mark.slow, pytest.mark.timeout(60)]
 

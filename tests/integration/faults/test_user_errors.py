@@ -17,8 +17,9 @@ import struct
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
-from fault_helpers import MISSIONS, fxt, stderr_lines
 from fxt_offboard.mavlink.transport import free_udp_ports
+
+from fault_helpers import MISSIONS, fxt, stderr_lines
 
 T0_US = 1_700_000_000_000_000
 
@@ -146,7 +147,8 @@ def _outputs(tmp):
         "simulate --json under a file": (("simulate", "hover", "--controller", "bc", "--json", f"{blocker}/m.json"),
                                          "--json"),
         "simulate --plot is a file": (("simulate", "hover", "--controller", "bc", "--plot", str(blocker)), "--plot"),
-        "simulate --csv under a file": (("simulate", "hover", "--controller", "bc", "--csv", f"{blocker}/csv"), "--csv"),
+        "simulate --csv under a file": (("simulate", "hover", "--controller", "bc", "--csv", f"{blocker}/csv"),
+                                        "--csv"),
         "compare --out is a file": (("compare", "hover", "--controller", "bc", "--out", str(blocker)), "--out"),
         "run --tlog under a file": (("run", "hover", "--tlog", f"{blocker}/t.tlog"), "--tlog"),
         "replay --plot is a file": (("replay", str(MISSIONS / "hover.toml"), "--plot", str(blocker)), "--plot"),

@@ -2,6 +2,7 @@
 
 import asyncio
 import logging
+
 from mavsdk import System
 
 # Enable INFO level logging by default so that INFO messages are shown

@@ -1,6 +1,7 @@
 #!/usr/bin/env python3
 
 import asyncio
+
 from mavsdk import System
 from mavsdk.action import OrbitYawBehavior
 

@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 
 import asyncio
+
 from mavsdk import System
-from mavsdk.geofence import Point, Polygon, FenceType, GeofenceData, Circle
+from mavsdk.geofence import Circle, FenceType, GeofenceData, Point, Polygon
 
 """
 This example shows how to use the geofence plugin.

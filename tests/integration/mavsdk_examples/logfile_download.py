@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 
 import asyncio
-from mavsdk import System
 import sys
+
+from mavsdk import System
 
 
 async def run():

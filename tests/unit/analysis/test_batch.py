@@ -126,9 +126,9 @@ def test_a_controller_of_ones_own_rides_in_a_batch_and_scores_as_alone(tmp_path)
 
 def test_bad_variation_keys_are_refused_with_the_key():
     r = Run(load_mission("step_z"), "bc", load_profile("recommended"))
-    with pytest.raises(ConfigError, match="mission.scenario.mass_scale|scenario.mass_scale"):
+    with pytest.raises(ConfigError, match=r"mission\.scenario\.mass_scale|scenario\.mass_scale"):
         r.varied({"mission.scenario.mass_scale": 0.0})
-    with pytest.raises(ConfigError, match="plant.mass"):
+    with pytest.raises(ConfigError, match=r"plant\.mass"):
         r.varied({"plant.mass": 1.0})
     with pytest.raises(ValueError, match="threads"):
         fly_batch([r], n_threads=99)

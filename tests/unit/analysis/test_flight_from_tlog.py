@@ -14,13 +14,11 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from fxt_offboard.mavlink.tlog import contents as tlog_contents
-from fxt_offboard.mavlink.tlog import format as tlog_format
 from fxt_offboard.analysis.flight_from_tlog import flight_from_tlog, meta_pairs, parse_meta_texts
 from fxt_offboard.base.frames import frd_from_flu, ned_from_enu, q_ned_frd_from_enu_flu
-from fxt_offboard.base.rotations import wrap_pi
-from fxt_offboard.sim.flightlog import LOG_FIELDS, FlightLog, FlightMeta
+from fxt_offboard.base.rotations import matrix_from_quat, quat_from_euler_zyx, wrap_pi
 from fxt_offboard.mavlink.layouts import (
+    AUTOPILOT_ID,
     FXT_ARRAY_ID,
     FXT_ARRAY_NAME,
     FXT_LAYOUT,
@@ -32,13 +30,14 @@ from fxt_offboard.mavlink.layouts import (
     GT_SLICES,
     META_PREFIX,
     OFFBOARD_ID,
-    AUTOPILOT_ID,
     meta_texts,
     pack_internals,
     unpack_internals,
 )
 from fxt_offboard.mavlink.tlog import TlogWriter, read_tlog
-from fxt_offboard.base.rotations import matrix_from_quat, quat_from_euler_zyx
+from fxt_offboard.mavlink.tlog import contents as tlog_contents
+from fxt_offboard.mavlink.tlog import format as tlog_format
+from fxt_offboard.sim.flightlog import LOG_FIELDS, FlightLog, FlightMeta
 
 WALL0_US = 1_700_000_000_000_000
 BOOT0_US = 5_000_000  # tick time of the first mission tick (us since boot)
@@ -185,7 +184,7 @@ def motors_log(tmp_path_factory: pytest.TempPathFactory, traj: dict[str, np.ndar
     return flight_from_tlog(p)
 
 
-F32 = dict(rtol=2e-6, atol=2e-6)  # DEBUG_FLOAT_ARRAY / ODOMETRY carry float32
+F32 = {"rtol": 2e-6, "atol": 2e-6}  # DEBUG_FLOAT_ARRAY / ODOMETRY carry float32
 
 
 # ---------------------------------------------------------------------------- frame checks
@@ -289,7 +288,7 @@ def test_meta_texts_parse_and_limits() -> None:
                       hover_omega=400.0, omega_min=10.0, omega_max=900.0, t_ob_bound=None)
     # When: turned into texts and parsed back among an unrelated text
     texts = meta_texts(meta_pairs(meta, "rates", t0_us=0))
-    parsed, pairs = parse_meta_texts(["unrelated"] + texts)
+    parsed, _pairs = parse_meta_texts(["unrelated", *texts])
     # Then: each text fits a STATUSTEXT and the values round trip
     assert all(t.startswith(META_PREFIX) and len(t.encode()) <= 50 for t in texts)
     assert parsed.t_ob_bound is None and parsed.control_dt == 0.002 and parsed.controller == "BC"
@@ -519,8 +518,9 @@ def fast_flight_bytes(tr: dict[str, np.ndarray], output: str = "motors") -> byte
     wall = (WALL0_US + np.arange(n * len(cols)) * 10).astype(">u8").view(np.uint8).reshape(n, len(cols), 8)
     body = np.concatenate([np.concatenate([wall[:, i], c], axis=1) for i, c in enumerate(cols)], axis=1)
     ob = mavlink2.MAVLink(None, *OFFBOARD_ID)
+    texts = meta_texts(meta_pairs(META, output))
     head = b"".join(struct.pack(">Q", WALL0_US - 1000 + i) + bytes(
-        mavlink2.MAVLink_statustext_message(6, t.encode()).pack(ob)) for i, t in enumerate(meta_texts(meta_pairs(META, output))))
+        mavlink2.MAVLink_statustext_message(6, t.encode()).pack(ob)) for i, t in enumerate(texts))
     return head + body.tobytes()
 
 

@@ -77,7 +77,8 @@ def test_constant_error_rmse_iae_window():
     assert m["mean_error_window"]["y"] == pytest.approx(-0.1)
     assert m["mean_error_window"]["x"] == pytest.approx(0.1)
     # and the timing block reports 10 s simulated in 2 s of wall time
-    assert m["timing"] == {"wall_time_s": 2.0, "sim_time_s": pytest.approx(10.0), "real_time_factor": pytest.approx(5.0)}
+    assert m["timing"] == {"wall_time_s": 2.0, "sim_time_s": pytest.approx(10.0),
+                           "real_time_factor": pytest.approx(5.0)}
     # and no observer: the whole entry is None
     assert m["observer"] is None
     assert_plain_json(m)

@@ -20,8 +20,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pytest
 import pymavlink
+import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
@@ -96,7 +96,7 @@ def px4_log(path: Path) -> dict:
 
     for text in (f"{META_PREFIX}controller=afxtdobc", f"{META_PREFIX}mission=hover, quoted \"x\""):
         add(0.0, ob, mavlink2.MAVLink_statustext_message(6, text.encode()[:50]))
-    for k in range(0, 241):  # 20 Hz grid, 0 .. 12 s
+    for k in range(241):  # 20 Hz grid, 0 .. 12 s
         t = k / 20
         silent = 5.0 < t < 8.0
         if k % 20 == 0:
@@ -158,7 +158,7 @@ def reference():
 @needs_reference
 def test_reference_counts_match_pymavlink(reference) -> None:
     # Given the real ArduCopter tlog and pymavlink's own receive loop over it
-    c, s = reference
+    _c, s = reference
     want = pymavlink_counts(REFERENCE_LOG)
     # When the summary counts messages
     got = {m["type"]: m["count"] for m in s["messages"]}
@@ -181,7 +181,7 @@ def test_reference_counts_match_mavlogdump(reference) -> None:
     cmd = mavlogdump_command()
     if cmd is None:
         pytest.skip("mavlogdump.py not found")
-    out = subprocess.run(cmd + [str(REFERENCE_LOG)], capture_output=True, text=True, timeout=120, check=True).stdout
+    out = subprocess.run([*cmd, str(REFERENCE_LOG)], capture_output=True, text=True, timeout=120, check=True).stdout
     dumped = collections.Counter(m.group(1) for m in re.finditer(r"^\S+ \S+: (\w+) ", out, flags=re.M))
     dumped.pop("BAD_DATA", None)
     # Then its per-type line counts equal the summary's counts
@@ -215,7 +215,7 @@ def test_reference_summary_time_sources_modes(reference) -> None:
     assert modes and {"STABILIZE", "LOITER", "AUTO"} <= set(modes)
     assert set(modes) <= set(mavutil.mode_mapping_acm.values())
     assert all((m["sysid"], m["compid"]) == (1, 1) for m in s["modes"])
-    hb = [m for m in c.iter_messages("HEARTBEAT", sysid=1, compid=1)]
+    hb = list(c.iter_messages("HEARTBEAT", sysid=1, compid=1))
     first_auto = next(m._timestamp for m in hb if mavutil.mode_string_v10(m) == "AUTO")
     t0 = c.timestamps.min()
     assert next(m["t"] for m in s["modes"] if m["mode"] == "AUTO") == pytest.approx(first_auto - t0, abs=1e-6)
@@ -453,7 +453,7 @@ def test_random_bytes_inserted(px4, tmp_path: Path) -> None:
     assert s["frames"] >= info["frames"] - 3
     text = replay.format_summary(s)
     assert "DAMAGED" in text and f"{s['reader']['bytes_skipped']:,} bytes skipped" in text
-    assert [m["mode"] for m in s["modes"]][0] == "OFFBOARD"
+    assert next(m["mode"] for m in s["modes"]) == "OFFBOARD"
 
 
 def test_zero_length_file(tmp_path: Path) -> None:

@@ -6,6 +6,7 @@ the end-to-end test over real UDP is tests/integration/test_restream_udp.py.
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -262,7 +263,7 @@ def test_progress_is_monotonic_and_ends_at_one(jittery: TlogContents) -> None:
     seen: list[float] = []
     restream(jittery, Recorder(FakeClock()), speed=None, clock=FakeClock(), progress=seen.append)
     assert seen and seen[-1] == 1.0
-    assert all(b > a for a, b in zip(seen, seen[1:]))
+    assert all(b > a for a, b in itertools.pairwise(seen))
     assert len(seen) <= 101
 
 

@@ -7,13 +7,18 @@ import copy
 import re
 
 import pytest
+from test_report import results  # the synthetic three-controller results of the report tests
 
 from fxt_offboard.analysis.report import metrics_rows, metrics_table
-from fxt_offboard.analysis.tables import (DEFAULT_WIDTH, RESULTS_DOC, compact_table, format_table,
-                                          periodic_disturbance, table_notes)
+from fxt_offboard.analysis.tables import (
+    DEFAULT_WIDTH,
+    RESULTS_DOC,
+    compact_table,
+    format_table,
+    periodic_disturbance,
+    table_notes,
+)
 from fxt_offboard.mission import load_mission
-
-from test_report import results  # the synthetic three-controller results of the report tests
 
 
 def _lines(text: str) -> list[str]:
@@ -27,7 +32,7 @@ def _widest(text: str) -> int:
 def test_compact_table_fits_100_columns_and_holds_every_cell_of_the_wide_row():
     # Given three controllers whose wide row is far wider than 100 columns
     res = results()
-    header, rows = metrics_rows(res, "mean")
+    _header, rows = metrics_rows(res, "mean")
     assert len(metrics_table(res, step_stat="mean").splitlines()[2]) > 120
     # When the default table is rendered
     text = format_table(res)

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from fxt_offboard.base.compiled import COMPILED_SOURCES, compiled, hypot, source_stamp
 
 # compiled as the cores are (which registers the jitable hypot with numba first), not cached

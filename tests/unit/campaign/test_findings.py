@@ -15,7 +15,8 @@ def _table():
     for scenario, size in enumerate((1.0, 1.0, 10.0, 10.0)):
         for ctrl, t in (("afxtdobc", size ** 0.5), ("bc", 2.0 * size ** 0.5)):
             settle = None if (ctrl == "bc" and scenario == 3) else t + 0.1 * scenario
-            rows.append({"settled_pos": not (ctrl == "afxtdobc" and scenario == 1), "scenario": scenario, "controller": ctrl, "profile": "recommended", "step_size_pos": size,
+            rows.append({"settled_pos": not (ctrl == "afxtdobc" and scenario == 1), "scenario": scenario,
+                         "controller": ctrl, "profile": "recommended", "step_size_pos": size,
                          "settling_s_pos": settle, "rmse_window_x": 3.0 * t, "rmse_window_y": 4.0 * t,
                          "rmse_window_z": 0.0})
     return pa.Table.from_pylist(rows)

@@ -9,8 +9,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fxt_offboard.control.allocation import Allocator
 from fxt_offboard.base.airframe import load_airframe
+from fxt_offboard.control.allocation import Allocator
 from sitl.plant.dynamics import QuadrotorPlant
 
 AF = load_airframe("paper_quad")

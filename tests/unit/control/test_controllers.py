@@ -12,13 +12,13 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from fxt_offboard.base.airframe import load_airframe
+from fxt_offboard.base.rotations import euler_zyx_from_quat
 from fxt_offboard.control.controllers import CONTROLLERS, Command, Reference, VehicleState, make_controller
 from fxt_offboard.control.gains import load_profile
 from fxt_offboard.mission import load_mission
 from fxt_offboard.sim.simulate import simulate
-from fxt_offboard.base.airframe import load_airframe
 from sitl.plant.disturbances import Composite, paper_force, paper_moment
-from fxt_offboard.base.rotations import euler_zyx_from_quat
 from sitl.plant.dynamics import QuadrotorPlant
 
 AF = load_airframe("paper_quad")
@@ -239,7 +239,7 @@ def test_huge_finite_errors_give_bounded_rotors(ctrl, profile, sign):
 @pytest.mark.parametrize("ctrl_name", CONTROLLERS)
 def test_overflowing_finite_input_is_rejected_and_filters_restart(warmed, ctrl_name):
     # Given a warmed controller and a reference velocity of 1e200 m/s (the command filter's sig^(5/3) overflows)
-    ctrl, plant, x, ref, last, t = warmed(ctrl_name)
+    ctrl, _plant, x, ref, last, t = warmed(ctrl_name)
     good = _state_of(x)
     # When that tick arrives
     cmd = ctrl.step(t, good, _poison_ref(ref, "vel", 0, 1e200), DT)
@@ -302,7 +302,7 @@ def test_small_errors_give_valid_commands_near_hover(case, dpos, dyaw):
 
 def test_reset_forgets_everything():
     # Given a warmed controller and a fresh one
-    ctrl, plant, x, ref, _, t = _warm("afxtdobc", "recommended", ticks=50)
+    ctrl, _plant, x, ref, _, t = _warm("afxtdobc", "recommended", ticks=50)
     fresh = make_controller("afxtdobc", AF, PROFILES["recommended"])
     s = _state_of(x)
     # When the warmed one is reset / Then it behaves exactly like a fresh one

@@ -130,7 +130,7 @@ def test_plain_euler_chatters_clamp_does_not():
 def test_plain_euler_super_linear_instability_is_removed_by_clamp():
     # Given a big jump (|y| = 1e3) beyond the plain-Euler stability limit (2 sigma/(b dt))^(1/(b-1)) at dt = 10 ms
     dt, sigma = 1e-2, 0.0125
-    assert 1e3 > (2 * sigma / (B * dt)) ** (1 / (B - 1))
+    assert (2 * sigma / (B * dt)) ** (1 / (B - 1)) < 1e3
     fc = FxtCommandFilter((sigma,) * 3, clamp=True)
     fe = FxtCommandFilter((sigma,) * 3, clamp=False)
     for f in (fc, fe):

@@ -9,14 +9,23 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from fxt_offboard.base.rotations import angle_trig, thrust_axis, w_dot_mul, w_inv_mul, w_mul, wrap_pi
+from fxt_offboard.base.airframe import load_airframe
+from fxt_offboard.base.rotations import (
+    angle_trig,
+    euler_zyx_from_quat,
+    matrix_from_quat,
+    quat_from_euler_zyx,
+    thrust_axis,
+    w_dot_mul,
+    w_inv_mul,
+    w_mul,
+    wrap_pi,
+)
 from fxt_offboard.control.geometry import (
     coriolis_n,
     thrust_attitude,
 )
-from fxt_offboard.base.airframe import load_airframe
 from sitl.plant.disturbances import Constant
-from fxt_offboard.base.rotations import euler_zyx_from_quat, matrix_from_quat, quat_from_euler_zyx
 from sitl.plant.dynamics import OMEGA, QUAT, QuadrotorPlant
 
 AF = load_airframe("paper_quad")
@@ -171,7 +180,7 @@ def test_thrust_attitude_inverts_r_e3(T, phi, theta, psi):
 def test_thrust_attitude_hover():
     # Given u = 0 / When (3.41) / Then T = m g, level attitude
     T, phi, theta, limited = thrust_attitude((0.0, 0.0, 0.0), 0.7, M, G, FZ_MIN, TILT_MAX)
-    assert T == pytest.approx(M * G) and phi == 0.0 and theta == 0.0 and not limited
+    assert pytest.approx(M * G) == T and phi == 0.0 and theta == 0.0 and not limited
 
 
 @pytest.mark.parametrize("uz", [-G, -2 * G, -100.0])
@@ -181,7 +190,7 @@ def test_thrust_attitude_fz_min(uz):
     # When (3.41) with limits / Then f_z is raised to f_z_min (T = m f_z_min, level) and flagged
     T, phi, theta, limited = thrust_attitude(u, 0.0, M, G, FZ_MIN, TILT_MAX)
     assert limited
-    assert T == pytest.approx(M * FZ_MIN, rel=1e-12)
+    assert pytest.approx(M * FZ_MIN, rel=1e-12) == T
     assert phi == 0.0 and theta == 0.0
 
 
@@ -191,7 +200,7 @@ def test_thrust_attitude_fz_min(uz):
 def test_thrust_attitude_respects_limits(ux, uy, uz, psi):
     # Given any finite virtual acceleration
     # When (3.41) with limits
-    T, phi, theta, limited = thrust_attitude((ux, uy, uz), psi, M, G, FZ_MIN, TILT_MAX)
+    T, phi, theta, _limited = thrust_attitude((ux, uy, uz), psi, M, G, FZ_MIN, TILT_MAX)
     # Then the tilt (angle of R e3 from the vertical) never exceeds tilt_max and f_z >= f_z_min
     tilt = math.acos(max(-1.0, min(1.0, math.cos(phi) * math.cos(theta))))
     assert tilt <= TILT_MAX + 1e-9

@@ -10,13 +10,13 @@ import math
 import numpy as np
 import pytest
 
+from fxt_offboard.base.airframe import load_airframe
 from fxt_offboard.base.config import ConfigError, from_table, to_table
 from fxt_offboard.control.allocation import Allocator
-from fxt_offboard.base.airframe import load_airframe
+from fxt_offboard.control.rate_control import RateController, RateGains, default_rate_gains, torque_authority
+from sitl.autopilot.parameters import ParamStore, rate_gains_from, vehicle_torque_max
 from sitl.plant.disturbances import Constant
 from sitl.plant.dynamics import OMEGA, QUAT, QuadrotorPlant
-from sitl.autopilot.parameters import ParamStore, rate_gains_from, vehicle_torque_max
-from fxt_offboard.control.rate_control import RateController, RateGains, default_rate_gains, torque_authority
 
 AF = load_airframe("paper_quad")
 J0 = AF.inertia
@@ -275,7 +275,7 @@ def test_integrator_rejects_a_constant_roll_moment():
     # Given a constant 0.02 N m roll moment (a centre-of-mass offset) on the hovering plant
     dist = Constant("moment", (0.02, 0.0, 0.0))
     # When the rate setpoint is zero for 8 s (integrator zero at ki/kp = 0.6 rad/s)
-    t, omega, _, rc = _fly_rates((0.0, 0.0, 0.0), 8.0, disturbance=dist)
+    _t, omega, _, rc = _fly_rates((0.0, 0.0, 0.0), 8.0, disturbance=dist)
     # Then the integrator has learned to oppose the moment (I tau_max = -0.02 N m) and the rate error is gone
     assert rc.integral[0] * TMAX[0] == pytest.approx(-0.02, rel=0.02)
     assert abs(omega[-1, 0]) < 2e-3
@@ -286,7 +286,7 @@ def test_integrator_rejects_a_constant_roll_moment():
 def test_yaw_saturation_keeps_integrator_bounded_and_recovers():
     # Given a yaw-rate setpoint far beyond the yaw authority (~0.18 N m at hover)
     # When 5 rad/s is commanded for 1 s
-    t, omega, _, rc = _fly_rates((0.0, 0.0, 5.0), 1.0)
+    _t, omega, _, rc = _fly_rates((0.0, 0.0, 5.0), 1.0)
     # Then the yaw rate climbs at the torque limit, the integrator stays within its limit,
     # and roll/pitch are unaffected by the yaw-first desaturation
     assert abs(rc.integral[2]) <= paper_gains().int_lim[2]

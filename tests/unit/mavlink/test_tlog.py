@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+from fxt_offboard.mavlink.tlog import TlogClosedError, TlogReader, TlogWriter, read_tlog
 from fxt_offboard.mavlink.tlog import format as tlog_format
 from fxt_offboard.mavlink.tlog import reader as tlog_reader
 from fxt_offboard.mavlink.tlog import writer as tlog_writer
-from fxt_offboard.mavlink.tlog import TlogClosedError, TlogReader, TlogWriter, read_tlog
 
 REFERENCE_LOG = (Path(__file__).resolve().parents[3].parent / "shared" / "reference-logs"
                  / "arducopter-2013-10-13-165851.tlog")
@@ -336,7 +336,7 @@ def test_never_raises_on_fuzz() -> None:
         cut = rnd.randrange(len(d) // 2, len(d) + 1)
         c = read_tlog(bytes(d[:cut]))
         assert_accounting(c)
-        c.messages  # decoding what was kept never raises either
+        _ = c.messages  # decoding what was kept never raises either
 
 
 # ----------------------------------------------------------------------------- decoding paths

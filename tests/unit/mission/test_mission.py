@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+from fxt_offboard.base.airframe import load_airframe
 from fxt_offboard.base.config import ConfigError
 from fxt_offboard.mission import (
     DISTURBANCE_KINDS,
@@ -19,7 +20,6 @@ from fxt_offboard.mission import (
     load_mission,
     missions_dir,
 )
-from fxt_offboard.base.airframe import load_airframe
 from sitl.plant.disturbances import Composite, paper_force, paper_moment
 
 MISSIONS = Path(__file__).resolve().parents[3] / "missions"
@@ -304,7 +304,7 @@ def test_mission_is_frozen_and_revalidated_on_replace() -> None:
     # When mutated / Then it refuses; a replaced copy is validated like a loaded one
     with pytest.raises(dataclasses.FrozenInstanceError):
         m.duration = 5.0  # type: ignore[misc]
-    with pytest.raises(ConfigError, match="mission.control_rate_hz"):
+    with pytest.raises(ConfigError, match=r"mission\.control_rate_hz"):
         dataclasses.replace(m, control_rate_hz=300.0)
     assert isinstance(dataclasses.replace(m, control_rate_hz=500.0), Mission)
 
@@ -469,9 +469,9 @@ def test_syntax_error_and_missing_file(tmp_path: Path) -> None:
     bad = tmp_path / "broken.toml"
     bad.write_text("[mission\nname = 1\n")
     # When loaded / Then each raises a ConfigError naming the file
-    with pytest.raises(ConfigError, match="broken.toml"):
+    with pytest.raises(ConfigError, match=r"broken\.toml"):
         load_mission(bad)
-    with pytest.raises(ConfigError, match="absent.toml"):
+    with pytest.raises(ConfigError, match=r"absent\.toml"):
         load_mission(tmp_path / "absent.toml")
 
 

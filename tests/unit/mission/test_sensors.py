@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -160,7 +161,7 @@ def test_the_sitl_streams_the_same_noisy_delayed_measurement_the_simulator_adds(
                                         ('seed = "x"', "scenario.sensors.seed")])
 def test_bad_sensor_tables_name_the_key(tmp_path, table, key):
     src = (load_mission("step_z").source)
-    text = open(src).read()
+    text = Path(src).read_text()
     text = text.replace("[scenario]", f"[scenario.sensors]\n{table}\n\n[scenario]", 1) if "[scenario]" in text \
         else text + f"\n[scenario.sensors]\n{table}\n"
     p = tmp_path / "m.toml"

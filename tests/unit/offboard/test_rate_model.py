@@ -21,8 +21,8 @@ from fxt_offboard.offboard.flight import FlyOptions, OffboardFlight
 from fxt_offboard.offboard.predictor import DelayPredictor
 from fxt_offboard.offboard.rate_model import PX4_RATE_DEFAULTS, RATE_PARAMS, RateLoopGains, RateLoopModel
 from sitl.autopilot.parameters import ParamStore, rate_controller_for, rate_gains_from
-from sitl.autopilot.server import SitlServer
 from sitl.autopilot.position_control import AttitudeController, AttitudeGains, PositionController, PositionGains
+from sitl.autopilot.server import SitlServer
 from sitl.autopilot.vehicle import RatesCommand, Vehicle
 from sitl.plant.dynamics import QuadrotorPlant
 
@@ -127,6 +127,7 @@ def test_in_real_time_the_rates_output_models_the_autopilots_own_rate_loop():
     assert model.gains.p[0] == pytest.approx(link.srv.ap.params["MC_ROLLRATE_P"]) != PX4_RATE_DEFAULTS["MC_ROLLRATE_P"]
     # lockstep or motors: no rate model (lockstep has no dead time; motors predict rotor speeds)
     for opts in ({"output": "rates"}, {"output": "motors", "lockstep": False}):
-        f = OffboardFlight(mission, ctrl, OffboardClient(_AnsweringSitl(mission), clock=FakeClock()), FlyOptions(**opts))
+        client = OffboardClient(_AnsweringSitl(mission), clock=FakeClock())
+        f = OffboardFlight(mission, ctrl, client, FlyOptions(**opts))
         f.connect()
         assert f.predictor is None or f.predictor.rate_loop is None

@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from fxt_offboard.base.airframe import load_airframe
-from sitl.plant.kernels import disturbance_at
 from sitl.plant.disturbances import (
     ZERO6,
     Composite,
@@ -19,6 +18,7 @@ from sitl.plant.disturbances import (
     paper_force,
     paper_moment,
 )
+from sitl.plant.kernels import disturbance_at
 
 J0 = load_airframe("paper_quad").inertia
 PI = math.pi

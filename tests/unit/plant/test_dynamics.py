@@ -74,7 +74,7 @@ def test_zero_in_zero_out_hover_state_stays_put(motor_lag):
     np.testing.assert_allclose(x[ROTOR], OM_H, rtol=1e-12)
 
 
-# ------------------------------------------------------------------------------------------ signs (docs/design.md §1 item 5)
+# ------------------------------------------------------------------------------ signs (docs/design.md §1 item 5)
 def _differential(axis: str, d: float) -> tuple[float, float, float, float]:
     """Rotor speeds whose *squares* differ by +-2 h d from hover: a pure torque on one axis, T = m g."""
     h2 = OM_H * OM_H

@@ -5,6 +5,7 @@ issue's bound is 1e-12) on every controller, both profiles and every bundled mis
 from __future__ import annotations
 
 import dataclasses
+import itertools
 
 import numpy as np
 import pytest
@@ -111,7 +112,7 @@ def test_progress_is_monotone_and_ends_at_one_and_does_not_change_the_flight():
     prof = load_profile("recommended")
     seen: list[float] = []
     a = simulate(m, "afxtdobc", prof, progress=seen.append)
-    assert seen[0] == 0.0 and seen[-1] == 1.0 and all(b >= a for a, b in zip(seen, seen[1:])) and len(seen) > 50
+    assert seen[0] == 0.0 and seen[-1] == 1.0 and all(b >= a for a, b in itertools.pairwise(seen)) and len(seen) > 50
     _assert_same_log(a, simulate(m, "afxtdobc", prof), tol=0.0)
 
 

@@ -3,9 +3,10 @@ alone loads them all (the other only shares the work)."""
 
 from __future__ import annotations
 
-import fxt_offboard.analysis.batch  # noqa: F401  (every module that defines a core of the package)
-import fxt_offboard.sim.simulate  # noqa: F401
-import sitl.plant.dynamics  # noqa: F401
+# every module that defines a core of the package, imported for its cores alone
+import fxt_offboard.analysis.batch
+import fxt_offboard.sim.simulate  # noqa: F401 -- imported for its cores (above)
+import sitl.plant.dynamics  # noqa: F401 -- imported for its cores (above)
 from fxt_offboard.base.compiled import _NUMBA
 from fxt_offboard.sim.warm import CORES, ORDERS
 

@@ -9,9 +9,9 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as M
 
-from fxt_offboard.mission import load_mission
 from fxt_offboard.mavlink.px4 import AutoSub, Main, custom_mode
 from fxt_offboard.mavlink.transport import MemoryPipe
+from fxt_offboard.mission import load_mission
 from sitl.autopilot.autopilot import Autopilot
 from sitl.autopilot.parameters import ParamStore
 from sitl.autopilot.server import build_vehicle

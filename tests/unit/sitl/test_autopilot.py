@@ -9,22 +9,25 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as M
 
-from fxt_offboard.mission import load_mission
-from fxt_offboard.mavlink.px4 import AutoSub, Main, custom_mode, decode_custom_mode
-from fxt_offboard.mavlink.transport import MemoryPipe
+from fxt_offboard.mavlink.px4 import (
+    AutoSub,
+    Main,
+    custom_mode,
+    decode_custom_mode,
+    decode_param_value,
+    encode_param_value,
+)
 from sitl.autopilot.autopilot import FORCE_DISARM_MAGIC, Autopilot
-from fxt_offboard.mavlink.px4 import decode_param_value, encode_param_value
 from sitl.autopilot.parameters import PARAM_SPECS, ParamStore
 from sitl.autopilot.server import build_vehicle
 
-from sitl_bench import (  # noqa: E402 (the shared bench of the SITL's unit tests)
+from sitl_bench import (
     ATT_Q_MASK,
     ATT_RATES_MASK,
     AUTO_FLAGS,
@@ -33,7 +36,6 @@ from sitl_bench import (  # noqa: E402 (the shared bench of the SITL's unit test
     HOVER,
     HOVER_CTRL,
     LAND,
-    MISSIONS,
     OFFBOARD,
     Bench,
     Peer,
@@ -689,7 +691,8 @@ def test_rotor_commands_are_accepted_exactly_when_all_four_are_finite_in_unit_ra
     assert b.ap.counters.setpoints == ok0 + valid
     assert b.ap.counters.setpoints_rejected == bad0 + (not valid)
     if valid:
-        assert b.ap.intake.sp.command.omega == pytest.approx(tuple(c * HOVER.airframe.omega_max for c in controls), rel=1e-6)
+        want = tuple(c * HOVER.airframe.omega_max for c in controls)
+        assert b.ap.intake.sp.command.omega == pytest.approx(want, rel=1e-6)
 
 
 # ------------------------------------------------------------------------------- offboard loss
@@ -736,7 +739,7 @@ def test_failsafe_mode_change_heartbeat_already_flags_critical():
     b.arm()
     # When the offboard-loss failsafe switches to Hold
     msgs = b.tick(round(1.0 / b.dt) + 2)
-    hb = [h for h in of_type(msgs, "HEARTBEAT") if h.custom_mode == HOLD][0]
+    hb = next(h for h in of_type(msgs, "HEARTBEAT") if h.custom_mode == HOLD)
     # Then the heartbeat sent at once for that mode change already says CRITICAL (docs/mavlink.md:
     # a heartbeat at once on every mode change; system_status CRITICAL in failsafe)
     assert hb.system_status == M.MAV_STATE_CRITICAL

@@ -15,6 +15,7 @@ from sitl.autopilot.log_handler import BURST, DATA_LEN
 from sitl.autopilot.log_store import LogStore
 from sitl.autopilot.log_topics import INTERVALS_S, NAV_STATE, TOPICS
 from sitl.autopilot.ulog import Topic, UlogWriter
+
 from sitl_bench import Bench, Main, of_type, whole_texts
 
 pyulog = pytest.importorskip("pyulog")

@@ -11,6 +11,7 @@ from pymavlink.dialects.v20 import common as M
 from fxt_offboard.analysis.replay_ulog import UlogError, is_ulog, read_ulog, summarize_ulog
 from fxt_offboard.cli.main import main
 from sitl.autopilot.log_store import LogStore
+
 from sitl_bench import Bench, Main
 
 pytest.importorskip("pyulog")

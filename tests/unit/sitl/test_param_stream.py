@@ -14,7 +14,7 @@ from fxt_offboard.mavlink.budget import Rate, RequestBudget, SendBudget
 from sitl.autopilot.parameters import LIST_PER_SERVICE, LIST_RATE, PARAM_SPECS
 
 sys.path.insert(0, str(Path(__file__).parent))
-from sitl_bench import Bench, Peer, of_type  # noqa: E402 (the shared bench of the SITL's unit tests)
+from sitl_bench import Bench, Peer, of_type
 
 N = len(PARAM_SPECS)
 

@@ -10,12 +10,11 @@ import math
 import numpy as np
 import pytest
 
-from fxt_offboard.base.config import ConfigError, from_table, to_table
-from fxt_offboard.control.allocation import Allocator
 from fxt_offboard.base.airframe import load_airframe
-from sitl.plant.disturbances import Constant
+from fxt_offboard.base.config import ConfigError, from_table, to_table
 from fxt_offboard.base.rotations import euler_zyx_from_quat, quat_from_euler_zyx
-from sitl.plant.dynamics import OMEGA, POS, QUAT, VEL, QuadrotorPlant
+from fxt_offboard.control.allocation import Allocator
+from sitl.autopilot.parameters import rate_controller_for
 from sitl.autopilot.position_control import (
     AttitudeController,
     AttitudeGains,
@@ -26,7 +25,8 @@ from sitl.autopilot.position_control import (
     takeoff_setpoint,
     tilt_angle,
 )
-from sitl.autopilot.parameters import rate_controller_for
+from sitl.plant.disturbances import Constant
+from sitl.plant.dynamics import OMEGA, POS, QUAT, VEL, QuadrotorPlant
 
 AF = load_airframe("paper_quad")
 MG = AF.mass * AF.gravity

@@ -10,9 +10,10 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as M
 
-from fxt_offboard.mavlink.px4 import AutoSub, Main, custom_mode
+from fxt_offboard.mavlink.px4 import Main
 from fxt_offboard.mission import load_mission
 from sitl.autopilot import geo
+
 from sitl_bench import MISSIONS, Bench, of_type, whole_texts
 
 PX4 = load_mission(MISSIONS / "px4_sitl.toml")

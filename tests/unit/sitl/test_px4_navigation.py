@@ -14,6 +14,7 @@ from fxt_offboard.mavlink.px4 import AutoSub, Main
 from fxt_offboard.mission import load_mission
 from sitl.autopilot import geo
 from sitl.autopilot.mission_protocol import RETRIES
+
 from sitl_bench import MISSIONS, Bench, of_type, whole_texts
 
 PX4 = load_mission(MISSIONS / "px4_sitl.toml")
@@ -23,9 +24,9 @@ REL = M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
 def wp(seq: int, north: float, east: float, alt: float, cmd: int = M.MAV_CMD_NAV_WAYPOINT, hold: float = 0.0,
        radius: float = 1.0, frame: int = REL, p1: float | None = None, p2: float | None = None):
     lat, lon = geo.global_from_ne(north, east)
-    return dict(seq=seq, frame=frame, command=cmd, current=int(seq == 0), autocontinue=1,
-                param1=hold if p1 is None else p1, param2=radius if p2 is None else p2, param3=0.0, param4=math.nan,
-                x=int(round(lat * 1e7)), y=int(round(lon * 1e7)), z=alt)
+    return {"seq": seq, "frame": frame, "command": cmd, "current": int(seq == 0), "autocontinue": 1,
+            "param1": hold if p1 is None else p1, "param2": radius if p2 is None else p2, "param3": 0.0,
+            "param4": math.nan, "x": int(round(lat * 1e7)), "y": int(round(lon * 1e7)), "z": alt}
 
 
 def upload(b: Bench, items: list[dict], mission_type: int = 0) -> list:

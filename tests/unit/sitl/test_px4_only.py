@@ -9,6 +9,7 @@ from pymavlink.dialects.v20 import common as M
 
 from fxt_offboard.mavlink.codec import ESC_STATUS
 from fxt_offboard.mavlink.px4 import encode_param_value
+
 from sitl_bench import Bench, Main, of_type
 
 SITL_ONLY_IDS = {M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS, ESC_STATUS.id}
@@ -44,7 +45,7 @@ def test_only_the_sitl_streams_rotor_speeds_and_ground_truth(px4_only):
         assert not ids & SITL_ONLY_IDS and M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY not in ids
     else:
         assert results == [M.MAV_RESULT_ACCEPTED] * 2
-        assert SITL_ONLY_IDS <= ids and M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY in ids
+        assert ids >= SITL_ONLY_IDS and M.MAVLINK_MSG_ID_DEBUG_FLOAT_ARRAY in ids
     # what a PX4 streams either way
     assert {M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_GPS_RAW_INT} <= ids
 

@@ -13,6 +13,7 @@ The client side runs inside ``run(until=...)``, which the server calls after eve
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import pytest
@@ -131,7 +132,7 @@ def test_paused_lockstep_heartbeats_once_per_clock_second_and_never_ticks():
     # (each a whole second after the last, late by at most one 20 ms wait), each with the t = 0 state
     hb = [t for t, _, _ in r.of("HEARTBEAT")]
     assert hb[:2] == [0.0, 0.0] and len(hb) == 2 + 5
-    gaps = [b - a for a, b in zip(hb[1:], hb[2:])]
+    gaps = [b - a for a, b in itertools.pairwise(hb[1:])]
     assert all(1.0 <= g <= 1.0 + 0.02 + 1e-9 for g in gaps), gaps
     odo = r.of("ODOMETRY")
     assert len(odo) == 1 + 5 and {m.time_usec for _, _, m in odo} == {0}
