@@ -26,13 +26,15 @@ import logging
 import math
 import os
 import tempfile
+from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any, Generic, ParamSpec, TypeVar, overload
 
 try:
     import fcntl
 except ImportError:  # not on Windows: cores are then compiled without the cross-process lock
-    fcntl = None
+    fcntl = None  # type: ignore[assignment]  # the module's stand-in where there is none
 
 __all__ = ["compiled", "jitable", "Compiled", "load_all", "jit_disabled", "hypot", "COMPILED_SOURCES",
            "source_stamp", "A1", "A2", "A3"]
@@ -42,7 +44,7 @@ A1 = "float64[::1]"
 A2 = "float64[:, ::1]"
 A3 = "float64[:, :, ::1]"
 
-OPTIONS = {"cache": True, "error_model": "numpy"}
+OPTIONS: dict[str, Any] = {"cache": True, "error_model": "numpy"}
 _LOG = logging.getLogger(__name__)
 
 _ROOT = Path(__file__).resolve().parents[2]
@@ -51,7 +53,12 @@ COMPILED_SOURCES = tuple(_ROOT / p for p in ("fxt_offboard/base", "fxt_offboard/
                                              "sitl/plant"))
 
 
-def source_stamp(folders=COMPILED_SOURCES) -> str:
+P = ParamSpec("P")
+R = TypeVar("R")
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def source_stamp(folders: Iterable[str | os.PathLike[str]] = COMPILED_SOURCES) -> str:
     """SHA-256 over the names and contents of the Python files in ``folders``."""
     h = hashlib.sha256()
     for folder in folders:
@@ -75,18 +82,21 @@ class _Numba:
     """numba, imported and set up at the first load of a core (importing it costs ~0.5 s, which
     a command that only reads a mission file or a log should not pay)."""
 
-    def __init__(self) -> None:
-        self.njit = None
-        self.stamp = ""
-        self.pending: list = []  # jitable functions not yet registered with numba
-        self.cores: list[Compiled] = []
+    _register: Callable[[Callable[..., Any]], object]  # numba's register_jitable, set up with njit
 
-    def get(self):
+    def __init__(self) -> None:
+        self.njit: Callable[..., Any] | None = None
+        self.stamp = ""
+        self.pending: list[Callable[..., Any]] = []  # jitable functions not yet registered with numba
+        self.cores: list[Compiled[Any, Any]] = []
+
+    def get(self) -> Callable[..., Any]:
         if self.njit is None:
             self._setup()
         register = self._register
         while self.pending:
             register(self.pending.pop())
+        assert self.njit is not None  # set by _setup
         return self.njit
 
     def _setup(self) -> None:
@@ -100,14 +110,15 @@ class _Numba:
             """numba judges a cached core fresh by its entry point's file only: ours carry one stamp
             for every source file that can be compiled into them."""
 
-            def get_source_stamp(self):
+            def get_source_stamp(self) -> str:
                 return stamp
 
             @classmethod
-            def from_function(cls, py_func, py_file):
+            def from_function(cls, py_func: Callable[..., Any], py_file: str) -> Any:
                 if not _ours(py_file):
                     return None
-                return super().from_function(py_func, py_file)
+                # the locator classes below put numba's own after this mixin in the MRO
+                return super().from_function(py_func, py_file)  # type: ignore[misc]  # (see above)
 
         class UserProvided(Stamped, caching.UserProvidedCacheLocator):
             """``NUMBA_CACHE_DIR``, when set."""
@@ -126,11 +137,13 @@ class _Numba:
 _NUMBA = _Numba()
 
 
-class Compiled:
+class Compiled(Generic[P, R]):
     """A compiled core: the Python function, compiled (or loaded from numba's disk cache) at its
-    first call or at :meth:`load`; a plain call of the function under ``NUMBA_DISABLE_JIT=1``."""
+    first call or at :meth:`load`; a plain call of the function under ``NUMBA_DISABLE_JIT=1``.
+    Typed as the function it compiles: a call takes and returns what the function does."""
 
-    def __init__(self, func, signature, options, prepare=None):
+    def __init__(self, func: Callable[P, R], signature: str | None, options: dict[str, Any],
+                 prepare: Callable[[], object] | None = None) -> None:
         self.py_func = func
         self.signature = signature
         self.options = {**OPTIONS, **options}
@@ -140,10 +153,10 @@ class Compiled:
         self.__module__ = func.__module__
         self.__doc__ = func.__doc__
         self.__wrapped__ = func
-        self._run = None
+        self._run: Callable[P, R] | None = None
         _NUMBA.cores.append(self)
 
-    def load(self):
+    def load(self) -> Callable[P, R]:
         """The callable that runs the core (compiling or loading the cached signature now)."""
         if self._run is None:
             if jit_disabled():
@@ -166,7 +179,7 @@ class Compiled:
                 / f"{where[:16]}-{self.__module__}.{self.__qualname__}.lock")
 
     @contextmanager
-    def _locked(self):
+    def _locked(self) -> Iterator[None]:
         """Held while the core is compiled or loaded: one process compiles, the others then load."""
         if fcntl is None:
             yield
@@ -186,17 +199,25 @@ class Compiled:
             finally:
                 fcntl.flock(f, fcntl.LOCK_UN)
 
-    def __call__(self, *args):
+    def __call__(self, *args: P.args, **kwargs: P.kwargs) -> R:
         run = self._run
         if run is None:
             run = self.load()
-        return run(*args)
+        return run(*args, **kwargs)
 
     def __repr__(self) -> str:
         return f"<compiled {self.__module__}.{self.__qualname__}>"
 
 
-def compiled(func=None, signature=None, prepare=None, **options):
+@overload
+def compiled(func: Callable[P, R], signature: str | None = None, prepare: Callable[[], object] | None = None,
+             **options: Any) -> Compiled[P, R]: ...
+@overload
+def compiled(func: None = None, signature: str | None = None, prepare: Callable[[], object] | None = None,
+             **options: Any) -> Callable[[Callable[P, R]], Compiled[P, R]]: ...
+def compiled(func: Callable[P, R] | None = None, signature: str | None = None,
+             prepare: Callable[[], object] | None = None,
+             **options: Any) -> Compiled[P, R] | Callable[[Callable[P, R]], Compiled[P, R]]:
     """``@compiled`` / ``compiled(func, signature=...)``: a numba nopython core with the project's
     options, compiled when first called (:class:`Compiled`). Give a ``signature`` to cores that a
     real-time loop calls, and load them before the loop starts (:func:`load_all`). ``prepare`` runs
@@ -217,7 +238,7 @@ def load_all() -> int:
     return n
 
 
-def jitable(func):
+def jitable(func: F) -> F:
     """A plain Python function that the compiled cores may call (numba compiles it into them)."""
     _NUMBA.pending.append(func)
     return func
@@ -228,7 +249,7 @@ _DBL_MIN = 2.2250738585072014e-308
 
 
 @jitable
-def _two_prod(a, b):
+def _two_prod(a: float, b: float) -> tuple[float, float]:
     """Error-free product: ``a b = p + e`` exactly (Dekker's algorithm with Veltkamp splitting)."""
     p = a * b
     c = 134217729.0 * a
@@ -241,7 +262,7 @@ def _two_prod(a, b):
 
 
 @jitable
-def _norm2(x, y, mx):
+def _norm2(x: float, y: float, mx: float) -> float:
     # CPython's vector_norm for two values: lossless scaling, squaring and summation, one correction
     _, e = math.frexp(mx)
     scale = math.ldexp(1.0, -e)
@@ -264,7 +285,7 @@ def _norm2(x, y, mx):
 
 
 @jitable
-def hypot(x, y):
+def hypot(x: float, y: float) -> float:
     """``sqrt(x^2 + y^2)`` rounded exactly as CPython's ``math.hypot`` rounds it (the compiled
     ``math.hypot`` is the C library's, which differs in the last bit now and then, and the laws
     must give the same numbers compiled and interpreted)."""

@@ -172,7 +172,7 @@ def _convert(tp: Any, v: Any, meta: Mapping[str, Any], source: str, key: str) ->
     if dataclasses.is_dataclass(tp):
         if not isinstance(v, Mapping):
             raise ConfigError(source, key, "a table", v)
-        return from_table(tp, v, source, key)
+        return from_table(tp, v, source, key)  # type: ignore[arg-type]  # tp: the dataclass itself, a class
     if tp is bool:
         if not isinstance(v, bool):
             raise ConfigError(source, key, "true or false", v)
@@ -186,9 +186,9 @@ def _convert(tp: Any, v: Any, meta: Mapping[str, Any], source: str, key: str) ->
             raise ConfigError(source, key, _describe(meta, "a string"), v)
         return v
     if origin is tuple:
-        args = typing.get_args(tp)
+        args = typing.get_args(tp)  # type: ignore[assignment]  # a tuple's item types (a list above)
         if not isinstance(v, (list, tuple)):
-            raise ConfigError(source, key, f"an array{_len_txt(meta, args)}", v)
+            raise ConfigError(source, key, f"an array{_len_txt(meta, tuple(args))}", v)
         if len(args) == 2 and args[1] is Ellipsis:
             item_t = args[0]
             want = meta.get("length")
@@ -201,7 +201,7 @@ def _convert(tp: Any, v: Any, meta: Mapping[str, Any], source: str, key: str) ->
     raise TypeError(f"unsupported config field type {tp!r} for {key}")
 
 
-def _len_txt(meta: Mapping[str, Any], args: tuple) -> str:
+def _len_txt(meta: Mapping[str, Any], args: tuple[Any, ...]) -> str:
     if "length" in meta:
         return f" of {meta['length']} values"
     if args and args[-1] is not Ellipsis:
@@ -214,7 +214,7 @@ def from_table(cls: type[T], table: Mapping[str, Any], source: str = "", prefix:
     if not isinstance(table, Mapping):
         raise ConfigError(source, prefix, "a table", table)
     hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]  # cls: a dataclass
     check_keys(table, set(fields), source, prefix)
     kwargs = {}
     for name, f in fields.items():

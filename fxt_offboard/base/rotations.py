@@ -17,9 +17,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TypeVar
 
 import numpy as np
 
+from fxt_offboard.base.arrays import F64
 from fxt_offboard.base.compiled import jitable
 
 __all__ = [
@@ -48,13 +50,14 @@ __all__ = [
 
 V3 = tuple[float, float, float]
 Q = tuple[float, float, float, float]
+A = TypeVar("A", float, F64)  # wrap_pi's angle: a float or an array of them
 Trig = tuple[float, float, float, float]
 
 _TWO_PI = 2.0 * math.pi
 
 
 @jitable
-def wrap_pi(a):
+def wrap_pi(a: A) -> A:
     """Wrap an angle [rad] (a float or a numpy array) to (-pi, pi]."""
     return math.pi - (math.pi - a) % _TWO_PI
 

@@ -8,12 +8,13 @@ import math
 
 import numpy as np
 
+from fxt_offboard.base.arrays import FloatBuf
 from fxt_offboard.base.compiled import jitable
 
 __all__ = ["Allocator", "Allocation", "allocate"]
 
 
-class Allocation(tuple):
+class Allocation(tuple[tuple[float, float, float, float], float, tuple[float, float, float], bool]):
     """``(omega (4 rad/s), thrust_app [N], torque_app (3 N m), saturated)``."""
 
     __slots__ = ()
@@ -36,7 +37,9 @@ class Allocation(tuple):
 
 
 @jitable
-def allocate(l, rho, rho_bar, lo2, hi2, thrust, tx, ty, tz, om):  # noqa: E741 -- l: the arm length of (2.3)
+def allocate(l: float, rho: float, rho_bar: float, lo2: float, hi2: float,  # noqa: E741 -- l: the arm length of (2.3)
+             thrust: float, tx: float, ty: float, tz: float,
+             om: FloatBuf) -> tuple[float, float, float, float, bool, bool]:
     """Inverse mixer with rotor limits (docs/design.md §8); rotor speeds into ``om``.
 
     ``s0 = T/(4 rho)``, ``s1 = tau_phi/(2 l rho)``, ``s2 = tau_theta/(2 l rho)``, ``s3 = tau_psi/(4 rho_bar)``;
@@ -85,7 +88,8 @@ def allocate(l, rho, rho_bar, lo2, hi2, thrust, tx, ty, tz, om):  # noqa: E741 -
 
 
 @jitable
-def wrench(l, rho, rho_bar, q0, q1, q2, q3):  # noqa: E741 -- l: the arm length of (2.3)
+def wrench(l: float, rho: float, rho_bar: float,  # noqa: E741 -- l: the arm length of (2.3)
+           q0: float, q1: float, q2: float, q3: float) -> tuple[float, float, float, float]:
     """Thrust and body torques of squared rotor speeds ``q_i = Om_i^2``, (2.3) and (2.5) of the
     nominal model, "+" layout."""
     lr = l * rho
@@ -96,7 +100,7 @@ class Allocator:
     """:func:`allocate` for one airframe: ``allocate(T, tau_x, tau_y, tau_z) -> Allocation``."""
 
     def __init__(self, arm_length: float, thrust_coeff: float, drag_coeff: float,
-                 omega_min: float, omega_max: float):
+                 omega_min: float, omega_max: float) -> None:
         self.l = arm_length
         self.rho = thrust_coeff
         self.rho_bar = drag_coeff

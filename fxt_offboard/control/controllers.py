@@ -136,6 +136,7 @@ def controller_params(name: str, airframe: Airframe, profile: Profile) -> tuple[
     obs_t = obs_r = C.OBS_NONE
     if name == "afxtdobc":
         g = profile.afxtdobc
+        assert g is not None  # required by Profile.__post_init__
         pos, att = g.position, g.attitude
         rows = [_stab_row(STAB_FXT, k[i], bb[i], a, b, loop.delta)
                 for loop, k, bb in ((pos, pos.k1, pos.b1), (pos, pos.k2, pos.b2), (att, att.k1, att.b1),
@@ -149,15 +150,16 @@ def controller_params(name: str, airframe: Airframe, profile: Profile) -> tuple[
         cp[C.CP_SAT_V], cp[C.CP_SAT_A], cp[C.CP_SHAPE_T] = pos.v_max, pos.a_brake, pos.t_shape
     else:
         bl = profile.baseline
-        pos, att = bl.position, bl.attitude
+        assert bl is not None  # required by Profile.__post_init__
+        lpos, latt = bl.position, bl.attitude
         if name == "ftbc":
             ft = profile.ftbc
             kind, alpha, dp, da = STAB_POWER, ft.alpha, ft.delta_pos, ft.delta_att
         else:
             kind, alpha, dp, da = STAB_LINEAR, 1.0, 0.0, 0.0
         rows = [_stab_row(kind, k[i], 0.0, alpha, 5.0 / 3.0, d)
-                for k, d in ((pos.a1, dp), (pos.a2, dp), (att.a1, da), (att.a2, da)) for i in range(3)]
-        sig_pos, sig_att = pos.sigma, att.sigma
+                for k, d in ((lpos.a1, dp), (lpos.a2, dp), (latt.a1, da), (latt.a2, da)) for i in range(3)]
+        sig_pos, sig_att = lpos.sigma, latt.sigma
         if name == "esobc":
             e = profile.esobc
             obs_t = obs_r = C.OBS_ESO

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import cast
 
 import numpy as np
 
+from fxt_offboard.base.arrays import FloatBuf, Floats
 from fxt_offboard.base.compiled import jitable
 from fxt_offboard.base.rotations import wrap_pi
 from fxt_offboard.control.sig import power
@@ -23,7 +25,8 @@ Vec3 = tuple[float, float, float]
 
 
 @jitable
-def fxt_filter_step(x, init, inv_sigma, a, b, clamp, target, dt, out, rate, err):
+def fxt_filter_step(x: FloatBuf, init: FloatBuf, inv_sigma: Floats, a: float, b: float, clamp: bool, target: Floats,
+                    dt: float, out: FloatBuf, rate: FloatBuf, err: FloatBuf) -> None:
     """Fixed-time command filter (3.4) / (3.49), per axis:
 
     ``y = x_d - x*``, ``x_d_dot = -(1/sigma) [sig^a(y) + sig^b(y)]``, ``x_d(0) = x*(0)``.
@@ -57,7 +60,8 @@ def fxt_filter_step(x, init, inv_sigma, a, b, clamp, target, dt, out, rate, err)
 
 
 @jitable
-def prefilter_step(eta, rate, init, w, eta_c, dt, out, out_rate):
+def prefilter_step(eta: FloatBuf, rate: FloatBuf, init: FloatBuf, w: float, eta_c: Floats, dt: float, out: FloatBuf,
+                   out_rate: FloatBuf) -> None:
     """Critically damped 2nd-order prefilter on the attitude command eta_c (docs/design.md §5,
     deviation D19): ``eta_f_dd = w_f^2 (eta_c - eta_f) - 2 w_f eta_f_dot`` (yaw difference wrapped),
     semi-implicit Euler; ``eta_d = eta_f``, ``eta_d_dot = eta_f_dot`` (before the advance).
@@ -86,7 +90,7 @@ def prefilter_step(eta, rate, init, w, eta_c, dt, out, out_rate):
 
 
 @jitable
-def lowpass_step(y, tau, x, dt, out):
+def lowpass_step(y: FloatBuf, tau: float, x: Floats, dt: float, out: FloatBuf) -> None:
     """First-order low-pass (the Q-filter of docs/design.md §7.5), exact discretization; tau = 0 passes through."""
     if tau == 0.0:
         for i in range(3):
@@ -121,7 +125,7 @@ class FxtCommandFilter:
         """Output ``(x_d[k], x_d_dot[k])`` for the current target, then advance the state by dt."""
         fxt_filter_step(self._x, self._init, self.inv_sigma, self.a, self.b, self.clamp, target, dt, self._out,
                         self._rate, self._err)
-        return tuple(self._out.tolist()), tuple(self._rate.tolist())
+        return cast(Vec3, tuple(self._out.tolist())), cast(Vec3, tuple(self._rate.tolist()))
 
 
 class AttitudePrefilter:
@@ -140,7 +144,7 @@ class AttitudePrefilter:
     def step(self, eta_c: Vec3, dt: float) -> tuple[Vec3, Vec3]:
         """Output ``(eta_d[k], eta_d_dot[k])``, then advance."""
         prefilter_step(self._eta, self._rate, self._init, self.w_f, eta_c, dt, self._out, self._out_rate)
-        return tuple(self._out.tolist()), tuple(self._out_rate.tolist())
+        return cast(Vec3, tuple(self._out.tolist())), cast(Vec3, tuple(self._out_rate.tolist()))
 
 
 class LowPass3:
@@ -158,4 +162,4 @@ class LowPass3:
 
     def step(self, x: Vec3, dt: float) -> Vec3:
         lowpass_step(self.y, self.tau, x, dt, self._out)
-        return tuple(self._out.tolist())
+        return cast(Vec3, tuple(self._out.tolist()))

@@ -14,9 +14,11 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import cast
 
 import numpy as np
 
+from fxt_offboard.base.arrays import F64, FloatBuf, Floats
 from fxt_offboard.base.compiled import jitable
 from fxt_offboard.base.rotations import wrap_pi
 from fxt_offboard.control.sig import power
@@ -94,7 +96,8 @@ def settling_bound(kappa1: float, kappa2: float, p: int, q: int, rho0: float = 1
 
 
 @jitable
-def afxtdo_estimate(s_hat, h_hat, d_hat, init, gains, a, b, s, err):
+def afxtdo_estimate(s_hat: FloatBuf, h_hat: FloatBuf, d_hat: FloatBuf, init: FloatBuf, gains: F64, a: float, b: float,
+                    s: Floats, err: FloatBuf) -> None:
     """``d_hat[k]`` of the adaptive fixed-time disturbance observer (docs/design.md §7.1), algebraic
     in the current measured rate ``s`` (docs/design.md §11 step 3/5); into ``d_hat``:
 
@@ -118,7 +121,8 @@ def afxtdo_estimate(s_hat, h_hat, d_hat, init, gains, a, b, s, err):
 
 
 @jitable
-def afxtdo_update(s_hat, h_hat, d_hat, gains, s, model, dt, err):
+def afxtdo_update(s_hat: FloatBuf, h_hat: FloatBuf, d_hat: Floats, gains: F64, s: Floats, model: Floats, dt: float,
+                  err: FloatBuf) -> None:
     """Advance the AFxTDO by explicit Euler with the known model acceleration and the last ``d_hat``
     ((3.7)-(3.10), (3.52)-(3.55)): ``s_hat_dot = model + d_hat``,
     ``h_hat_dot = r0 |s_tilde| - kappa1 h_hat - r1 h_hat^(q/p)``, ``h_hat >= 0``."""
@@ -132,7 +136,7 @@ def afxtdo_update(s_hat, h_hat, d_hat, gains, s, model, dt, err):
 
 
 @jitable
-def eso_estimate(z, init, y, rate, d_hat):
+def eso_estimate(z: F64, init: FloatBuf, y: Floats, rate: Floats, d_hat: FloatBuf) -> None:
     """``d_hat = z3`` of the third-order linear extended-state observer (docs/design.md §9); ``init[0]
     == 0`` starts it at z1 = y, z2 = the measured rate, z3 = 0 (``z``: 3 axes x (z1, z2, z3))."""
     if init[0] == 0.0:
@@ -144,7 +148,7 @@ def eso_estimate(z, init, y, rate, d_hat):
 
 
 @jitable
-def eso_update(z, betas, wrap_last, y, model, dt):
+def eso_update(z: F64, betas: F64, wrap_last: bool, y: Floats, model: Floats, dt: float) -> None:
     """``eps = z1 - y``; ``z1' = z2 - b1 eps``; ``z2' = z3 + model - b2 eps``; ``z3' = -b3 eps``
     (explicit Euler; ``wrap_last`` wraps the yaw output error and estimate)."""
     for i in range(3):
@@ -185,7 +189,7 @@ class Afxtdo:
         return self._h_hat.tolist()
 
     @h_hat.setter
-    def h_hat(self, value) -> None:
+    def h_hat(self, value: Sequence[float]) -> None:
         self._h_hat[:] = value
 
     def reset(self) -> None:
@@ -195,7 +199,7 @@ class Afxtdo:
 
     def estimate(self, s: Vec3) -> Vec3:
         afxtdo_estimate(self._s_hat, self._h_hat, self._d_hat, self._init, self._g, self.a, self.b, s, self._err)
-        return tuple(self._d_hat.tolist())
+        return cast(Vec3, tuple(self._d_hat.tolist()))
 
     def update(self, s: Vec3, model: Vec3, dt: float) -> None:
         if not self._init[0]:
@@ -240,7 +244,7 @@ class Eso:
 
     def estimate(self, y: Vec3, rate: Vec3) -> Vec3:
         eso_estimate(self._z, self._init, y, rate, self._d)
-        return tuple(self._d.tolist())
+        return cast(Vec3, tuple(self._d.tolist()))
 
     def update(self, y: Vec3, rate: Vec3, model: Vec3, dt: float) -> None:
         if not self._init[0]:

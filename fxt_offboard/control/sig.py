@@ -11,7 +11,9 @@ Scalar functions, evaluated per axis; they are compiled into the controller core
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
+from fxt_offboard.base.arrays import FloatBuf
 from fxt_offboard.base.compiled import jitable
 
 __all__ = ["sig", "SigLinearZone", "smooth_sign", "stabilizer", "stabilize", "power", "STAB_LINEAR", "STAB_POWER",
@@ -22,7 +24,7 @@ STAB_KINDS = {"linear": STAB_LINEAR, "power": STAB_POWER, "fxt": STAB_FXT}
 
 
 @jitable
-def power(ax, c, err):
+def power(ax: float, c: float, err: FloatBuf) -> float:
     """``ax**c`` for ``ax >= 0``; a finite base whose power overflows sets ``err[0]`` (the laws treat
     that like Python's OverflowError: the tick is rejected, docs/design.md §16)."""
     r = ax**c
@@ -69,7 +71,8 @@ def smooth_sign(x: float, eps: float) -> float:
 
 
 @jitable
-def stabilize(kind, k, b, a, b_exp, delta, k_lin, e, err):
+def stabilize(kind: int, k: float, b: float, a: float, b_exp: float, delta: float, k_lin: float, e: float,
+              err: FloatBuf) -> float:
     """One axis of a backstepping stabilizing term at the error ``e``:
 
     ``STAB_FXT``:    ``k sig_delta^a(e) + b sig^(b_exp)(e)``   (AFxTDOBC, (3.3)/(3.26))
@@ -91,7 +94,7 @@ def stabilize(kind, k, b, a, b_exp, delta, k_lin, e, err):
 
 
 def stabilizer(kind: str, *, k: float, b: float = 0.0, a: float = 0.6, b_exp: float = 5.0 / 3.0,
-               delta: float = 0.0):
+               delta: float = 0.0) -> Callable[[float], float]:
     """One axis of a stabilizing term (:func:`stabilize`) as a function ``e -> value``."""
     if kind not in STAB_KINDS:
         raise ValueError(f"unknown stabilizer kind {kind!r}")
@@ -99,5 +102,5 @@ def stabilizer(kind: str, *, k: float, b: float = 0.0, a: float = 0.6, b_exp: fl
         raise ValueError("delta must be >= 0")
     code = STAB_KINDS[kind]
     k_lin = k * delta ** (a - 1.0) if (delta > 0.0 and code != STAB_LINEAR) else 0.0
-    err = [0.0]
+    err: list[float] = [0.0]
     return lambda e: stabilize(code, k, b, a, b_exp, delta, k_lin, e, err)

@@ -48,7 +48,8 @@ class Disturbance:
         return np.array(self.rows(), dtype=np.float64).reshape(-1, DIST_COLS)
 
     def value(self, t: float) -> tuple[float, float, float, float, float, float]:
-        return tuple(float(v) for v in disturbance_at(self.table(), float(t), 0.0))
+        fx, fy, fz, mx, my, mz = (float(v) for v in disturbance_at(self.table(), float(t), 0.0))
+        return fx, fy, fz, mx, my, mz
 
     def values(self, t: np.ndarray) -> np.ndarray:
         """Vectorized :meth:`value`: times (N,) -> (N, 6)."""

@@ -64,7 +64,7 @@ class QuadrotorPlant:
         if isinstance(inertia_scale, (int, float)):
             ks = (float(inertia_scale),) * 3
         else:
-            ks = tuple(float(k) for k in inertia_scale)
+            ks = tuple(float(k) for k in inertia_scale)  # type: ignore[assignment]  # its length is checked below
         if len(ks) != 3 or not all(k > 0 and math.isfinite(k) for k in ks):
             raise ValueError("inertia_scale must be positive and finite")
         if not (mass_scale > 0.0 and math.isfinite(mass_scale)):

@@ -20,6 +20,7 @@ import math
 
 import numpy as np
 
+from fxt_offboard.base.arrays import F64, FloatBuf, Floats
 from fxt_offboard.base.compiled import A1, A2, compiled, jitable
 from fxt_offboard.base.rotations import (
     angle_trig,
@@ -52,7 +53,7 @@ DIST_COLS = 17
 
 
 @jitable
-def disturbance_at(dist, t, grid):
+def disturbance_at(dist: F64, t: float, grid: float) -> tuple[float, float, float, float, float, float]:
     """Sum of the table's components at time ``t``: (fx, fy, fz, mx, my, mz).
 
     With ``grid`` > 0 a time within 1e-9 grid spacings of a grid point ``k grid`` is evaluated at
@@ -97,7 +98,7 @@ def disturbance_at(dist, t, grid):
 
 
 @jitable
-def thrust_torque(pp, o0, o1, o2, o3):
+def thrust_torque(pp: Floats, o0: float, o1: float, o2: float, o3: float) -> tuple[float, float, float, float]:
     """Rotor speeds -> (T [N], tau_x, tau_y, tau_z [N m]) by (2.3) and (2.5), "+" layout."""
     s1, s2, s3, s4 = o0 * o0, o1 * o1, o2 * o2, o3 * o3
     lr = pp[PP_LRHO]
@@ -105,7 +106,7 @@ def thrust_torque(pp, o0, o1, o2, o3):
 
 
 @jitable
-def clip_rotors(pp, u, out):
+def clip_rotors(pp: Floats, u: Floats, out: FloatBuf) -> bool:
     """Rotor-speed command -> [omega_min, omega_max]; False (``out`` untouched) when non-finite."""
     lo, hi = pp[PP_OMEGA_MIN], pp[PP_OMEGA_MAX]
     for i in range(4):
@@ -118,7 +119,8 @@ def clip_rotors(pp, u, out):
 
 
 @jitable
-def _rigid(pp, x, thrust, tx, ty, tz, om_r, d, out):
+def _rigid(pp: Floats, x: Floats, thrust: float, tx: float, ty: float, tz: float, om_r: float, d: Floats,
+           out: FloatBuf) -> None:
     """Derivatives of the 13 rigid-body states for a rotor wrench and a disturbance (into ``out``)."""
     m = pp[PP_MASS]
     jx, jy, jz = pp[PP_J], pp[PP_J + 1], pp[PP_J + 2]
@@ -153,7 +155,7 @@ def _rigid(pp, x, thrust, tx, ty, tz, om_r, d, out):
 
 
 @jitable
-def _full(pp, x, cmd, d, out):
+def _full(pp: Floats, x: Floats, cmd: Floats, d: Floats, out: FloatBuf) -> None:
     """All 17 derivatives: ideal rotors (speeds = command) or first-order lag towards it."""
     lag = pp[PP_LAG]
     if lag > 0.0:
@@ -168,7 +170,7 @@ def _full(pp, x, cmd, d, out):
 
 
 @jitable
-def derivatives_impl(pp, dist, t, x, cmd, out):
+def derivatives_impl(pp: Floats, dist: F64, t: float, x: Floats, cmd: Floats, out: FloatBuf) -> None:
     """dx/dt for a clipped rotor command ``cmd`` [rad/s] (docs/design.md §2.2), into ``out`` (17)."""
     d = disturbance_at(dist, t, pp[PP_GRID])
     _full(pp, x, cmd, d, out)
@@ -178,7 +180,7 @@ derivatives = compiled(derivatives_impl, signature=f"void({A1}, {A2}, float64, {
 
 
 @jitable
-def _normalize_quat(x):
+def _normalize_quat(x: FloatBuf) -> None:
     n = 1.0 / math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
     x[6] *= n
     x[7] *= n
@@ -187,7 +189,7 @@ def _normalize_quat(x):
 
 
 @jitable
-def _advance_generic(pp, dist, t, x, cmd, h, n):
+def _advance_generic(pp: Floats, dist: F64, t: float, x: FloatBuf, cmd: Floats, h: float, n: int) -> None:
     """Plain RK4 on :func:`derivatives` (motor lag or drag: the velocity feeds back)."""
     grid = pp[PP_GRID]
     hh = 0.5 * h
@@ -212,7 +214,10 @@ def _advance_generic(pp, dist, t, x, cmd, h, n):
 
 
 @jitable
-def _stage(qw, qx, qy, qz, p, q, r, tm, tx, ty, tz, hq, d, ix, iy, iz, cx, cy, cz, inv_m, g):
+def _stage(qw: float, qx: float, qy: float, qz: float, p: float, q: float, r: float, tm: float,
+           tx: float, ty: float, tz: float, hq: float, d: Floats, ix: float, iy: float, iz: float,
+           cx: float, cy: float, cz: float, inv_m: float,
+           g: float) -> tuple[float, float, float, float, float, float, float, float, float, float]:
     """One RK4 stage of the ideal-rotor path: (q_wxyz', omega', vel') of the rigid body."""
     return (
         0.5 * (-qx * p - qy * q - qz * r),
@@ -229,7 +234,7 @@ def _stage(qw, qx, qy, qz, p, q, r, tm, tx, ty, tz, hq, d, ix, iy, iz, cx, cy, c
 
 
 @jitable
-def advance_impl(pp, dist, t, x, u, h, n):
+def advance_impl(pp: Floats, dist: F64, t: float, x: FloatBuf, u: Floats, h: float, n: int) -> bool:
     """``n`` RK4 steps of length ``h`` from ``t`` with the rotor command ``u`` held (zero-order hold),
     ``x`` updated in place; False (``x`` untouched) for a non-finite command.
 
@@ -303,7 +308,7 @@ advance = compiled(advance_impl, signature=f"boolean({A1}, {A2}, float64, {A1}, 
 
 
 @jitable
-def truth_impl(pp, dist, t, x, u, xd, out):
+def truth_impl(pp: Floats, dist: F64, t: float, x: Floats, u: Floats, xd: FloatBuf, out: FloatBuf) -> bool:
     """The truth a lumped-disturbance observer is judged against, at ``t`` for the rotor command
     ``u``: the linear acceleration (inertial, m/s^2), the Euler-angle accelerations
     ``eta_dd = W^-1 (w_dot - W_dot eta_dot)`` (rad/s^2) and the external force (inertial, N) and
