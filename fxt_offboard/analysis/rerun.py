@@ -121,7 +121,7 @@ def _resolve_airframe(airframe: Airframe | str | os.PathLike[str] | None, pairs:
 class _Odo:
     """The fields of one logged ODOMETRY that :func:`state_from_odometry` reads."""
 
-    __slots__ = ("pitchspeed", "q", "rollspeed", "time_usec", "vx", "vy", "vz", "x", "y", "yawspeed", "z")
+    __slots__ = ("time_usec", "x", "y", "z", "q", "vx", "vy", "vz", "rollspeed", "pitchspeed", "yawspeed")
 
     def __init__(self, *values) -> None:
         for name, v in zip(self.__slots__, values):

@@ -42,7 +42,7 @@ def crc16(data: bytes, crc: int = 0xFFFF) -> int:
 class WireMessage:
     """A message decoded by the fast path, with the attributes and accessors of pymavlink's."""
 
-    __slots__ = ("__dict__", "_comp", "_sys")
+    __slots__ = ("_sys", "_comp", "__dict__")
     _type = ""
 
     def get_type(self) -> str:
