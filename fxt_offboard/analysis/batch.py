@@ -32,11 +32,11 @@ from fxt_offboard.control import cascade as C
 from fxt_offboard.control.controllers import CONTROLLERS, controller_params
 from fxt_offboard.control.gains import Profile
 from fxt_offboard.mission import Mission
+from fxt_offboard.plant import kernels as K
 from fxt_offboard.sim import engine as E
 from fxt_offboard.sim.flightlog import FlightLog
 from fxt_offboard.sim.parallel import available_threads, fly_group, threads
 from fxt_offboard.sim.simulate import FlightArrays, flight_arrays, flight_meta, simulate
-from fxt_offboard.plant import kernels as K
 
 __all__ = ["Run", "RunResult", "BatchResult", "fly_batch", "DEFAULT_GROUP"]
 
@@ -58,7 +58,7 @@ class Run:
     profile_name: str | None = None
     tags: Mapping[str, Any] = field(default_factory=dict)
 
-    def varied(self, overrides: Mapping[str, Any], **tags: Any) -> "Run":
+    def varied(self, overrides: Mapping[str, Any], **tags: Any) -> Run:
         """This run with dotted keys changed: ``mission.<key>`` or ``profile.<key>`` (see
         :func:`fxt_offboard.base.config.replaced`); ``tags`` are added to the run's tags."""
         mission, profile = {}, {}

@@ -91,7 +91,8 @@ ROLL_POS, ROLL_NEG, PITCH_POS, PITCH_NEG, CW_A, CW_B, CCW_A, CCW_B = _plus_indic
 
 
 @jitable
-def rotor_wrench(lr, rho, rho_bar, q0, q1, q2, q3):
+def rotor_wrench(lr: float, rho: float, rho_bar: float, q0: float, q1: float, q2: float,
+                 q3: float) -> tuple[float, float, float, float]:
     """Thrust [N] and body torques [N m] of the squared rotor speeds ``q_i = Om_i^2`` [(rad/s)^2] in
     the layout :data:`PLUS`, (2.3) and (2.5): ``T = rho sum q_i``, ``tau_x = l rho (q_roll+ - q_roll-)``,
     ``tau_y = l rho (q_pitch+ - q_pitch-)``, ``tau_z = rho_bar (q_cw - q_ccw + q_cw' - q_ccw')``;
@@ -103,7 +104,7 @@ def rotor_wrench(lr, rho, rho_bar, q0, q1, q2, q3):
 
 
 @jitable
-def spin_sum(o0, o1, o2, o3):
+def spin_sum(o0: float, o1: float, o2: float, o3: float) -> float:
     """``Om_r = sum_i spin_i Om_i`` [rad/s] of the layout :data:`PLUS` (``-Om1 + Om2 - Om3 + Om4``):
     the rotors' angular momentum is ``Jr Om_r e3`` (the gyroscopic term, docs/design.md §1 item 4)."""
     o = (o0, o1, o2, o3)

@@ -154,7 +154,8 @@ def _number(v: Any, meta: Mapping[str, Any], source: str, key: str, want_int: bo
         try:
             v = float(v)
         except OverflowError:
-            raise ConfigError(source, key, _describe(meta, "a finite number"), "an integer too large for a float") from None
+            raise ConfigError(source, key, _describe(meta, "a finite number"),
+                              "an integer too large for a float") from None
         if not math.isfinite(v):
             raise ConfigError(source, key, _describe(meta, "a finite number"), v)
     _check_range(v, meta, source, key, base)
@@ -171,7 +172,7 @@ def _convert(tp: Any, v: Any, meta: Mapping[str, Any], source: str, key: str) ->
     if dataclasses.is_dataclass(tp):
         if not isinstance(v, Mapping):
             raise ConfigError(source, key, "a table", v)
-        return from_table(tp, v, source, key)
+        return from_table(tp, v, source, key)  # type: ignore[arg-type]  # tp: the dataclass itself, a class
     if tp is bool:
         if not isinstance(v, bool):
             raise ConfigError(source, key, "true or false", v)
@@ -185,9 +186,9 @@ def _convert(tp: Any, v: Any, meta: Mapping[str, Any], source: str, key: str) ->
             raise ConfigError(source, key, _describe(meta, "a string"), v)
         return v
     if origin is tuple:
-        args = typing.get_args(tp)
+        args = typing.get_args(tp)  # type: ignore[assignment]  # a tuple's item types (a list above)
         if not isinstance(v, (list, tuple)):
-            raise ConfigError(source, key, f"an array{_len_txt(meta, args)}", v)
+            raise ConfigError(source, key, f"an array{_len_txt(meta, tuple(args))}", v)
         if len(args) == 2 and args[1] is Ellipsis:
             item_t = args[0]
             want = meta.get("length")
@@ -200,7 +201,7 @@ def _convert(tp: Any, v: Any, meta: Mapping[str, Any], source: str, key: str) ->
     raise TypeError(f"unsupported config field type {tp!r} for {key}")
 
 
-def _len_txt(meta: Mapping[str, Any], args: tuple) -> str:
+def _len_txt(meta: Mapping[str, Any], args: tuple[Any, ...]) -> str:
     if "length" in meta:
         return f" of {meta['length']} values"
     if args and args[-1] is not Ellipsis:
@@ -213,7 +214,7 @@ def from_table(cls: type[T], table: Mapping[str, Any], source: str = "", prefix:
     if not isinstance(table, Mapping):
         raise ConfigError(source, prefix, "a table", table)
     hints = typing.get_type_hints(cls)
-    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}
+    fields = {f.name: f for f in dataclasses.fields(cls) if f.init}  # type: ignore[arg-type]  # cls: a dataclass
     check_keys(table, set(fields), source, prefix)
     kwargs = {}
     for name, f in fields.items():
@@ -237,7 +238,8 @@ def _path(key: str, source: str) -> list[str | int]:
     for part in key.split("."):
         m = _PATH_PART.match(part)
         if m is None:
-            raise ConfigError(source, key, "a dotted key such as 'scenario.mass_scale' or 'scenario.disturbances[0].scale'",
+            raise ConfigError(source, key,
+                              "a dotted key such as 'scenario.mass_scale' or 'scenario.disturbances[0].scale'",
                               "malformed key")
         parts.append(m.group(1))
         parts.extend(int(i) for i in re.findall(r"\[(\d+)\]", m.group(2)))
@@ -264,7 +266,7 @@ def _replace_at(obj: Any, path: list[str | int], value: Any, source: str, key: s
             raise ConfigError(source, key, "an index into an array of tables", head)
         if not 0 <= head < len(obj):
             raise ConfigError(source, key, f"an index below {len(obj)}", head)
-        return obj[:head] + (_replace_at(obj[head], rest, value, source, key),) + obj[head + 1:]
+        return (*obj[:head], _replace_at(obj[head], rest, value, source, key), *obj[head + 1:])
     if not dataclasses.is_dataclass(obj) or isinstance(obj, type):
         raise ConfigError(source, key, "a key of a table", head)
     fields = {f.name: f for f in dataclasses.fields(obj) if f.init}

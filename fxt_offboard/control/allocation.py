@@ -11,12 +11,13 @@ import math
 import numpy as np
 
 from fxt_offboard.base.airframe import CW_A, CW_B, PITCH_NEG, PITCH_POS, ROLL_NEG, ROLL_POS, rotor_wrench
+from fxt_offboard.base.arrays import FloatBuf
 from fxt_offboard.base.compiled import jitable
 
 __all__ = ["Allocator", "Allocation", "allocate"]
 
 
-class Allocation(tuple):
+class Allocation(tuple[tuple[float, float, float, float], float, tuple[float, float, float], bool]):
     """``(omega (4 rad/s), thrust_app [N], torque_app (3 N m), saturated)``."""
 
     __slots__ = ()
@@ -39,7 +40,9 @@ class Allocation(tuple):
 
 
 @jitable
-def allocate(l, rho, rho_bar, lo2, hi2, thrust, tx, ty, tz, om):
+def allocate(l: float, rho: float, rho_bar: float, lo2: float, hi2: float,  # noqa: E741 -- l: the arm length of (2.3)
+             thrust: float, tx: float, ty: float, tz: float,
+             om: FloatBuf) -> tuple[float, float, float, float, bool, bool]:
     """Inverse mixer with rotor limits, the exact inverse of (2.3)/(2.5) (docs/design.md §8); rotor
     speeds into ``om``.
 
@@ -63,7 +66,7 @@ def allocate(l, rho, rho_bar, lo2, hi2, thrust, tx, ty, tz, om):
     lo_s3, hi_s3 = -math.inf, math.inf
     for i in range(4):
         b = om[i]
-        if i == CW_A or i == CW_B:
+        if i == CW_A or i == CW_B:  # noqa: SIM109 -- compiled: two comparisons, no tuple built
             lo_s3, hi_s3 = max(lo_s3, lo2 - b), min(hi_s3, hi2 - b)
         else:
             lo_s3, hi_s3 = max(lo_s3, b - hi2), min(hi_s3, b - lo2)
@@ -75,14 +78,14 @@ def allocate(l, rho, rho_bar, lo2, hi2, thrust, tx, ty, tz, om):
         sat = True
     ok = True
     for i in range(4):
-        v = om[i] + s3 if i == CW_A or i == CW_B else om[i] - s3
+        v = om[i] + s3 if i == CW_A or i == CW_B else om[i] - s3  # noqa: SIM109 -- as above
         if v < lo2:
             v = lo2
             sat = True
         elif v > hi2:
             v = hi2
             sat = True
-        elif not v == v:  # NaN never leaves the allocator
+        elif v != v:  # NaN never leaves the allocator
             ok = False
             v = lo2
         om[i] = v
@@ -94,7 +97,8 @@ def allocate(l, rho, rho_bar, lo2, hi2, thrust, tx, ty, tz, om):
 
 
 @jitable
-def wrench(l, rho, rho_bar, q0, q1, q2, q3):
+def wrench(l: float, rho: float, rho_bar: float,  # noqa: E741 -- l: the arm length of (2.3)
+           q0: float, q1: float, q2: float, q3: float) -> tuple[float, float, float, float]:
     """Thrust and body torques of squared rotor speeds ``q_i = Om_i^2``, (2.3) and (2.5) of the
     nominal model (:func:`fxt_offboard.base.airframe.rotor_wrench`, arm length ``l``)."""
     return rotor_wrench(l * rho, rho, rho_bar, q0, q1, q2, q3)
@@ -104,7 +108,7 @@ class Allocator:
     """:func:`allocate` for one airframe: ``allocate(T, tau_x, tau_y, tau_z) -> Allocation``."""
 
     def __init__(self, arm_length: float, thrust_coeff: float, drag_coeff: float,
-                 omega_min: float, omega_max: float):
+                 omega_min: float, omega_max: float) -> None:
         self.l = arm_length
         self.rho = thrust_coeff
         self.rho_bar = drag_coeff

@@ -85,9 +85,12 @@ def rate_gains_from_params(params: Mapping[str, float]) -> RateGains:
         return float(x) if x is not None and math.isfinite(x) else PX4_RATE_DEFAULTS[name]
 
     def per_axis(term: str) -> V3:
-        return tuple(v(f"MC_{a}RATE_K") * v(f"MC_{a}RATE_{term}") for a, _ in RATE_AXES)
+        roll, pitch, yaw = (v(f"MC_{a}RATE_K") * v(f"MC_{a}RATE_{term}") for a, _ in RATE_AXES)
+        return (roll, pitch, yaw)
+
+    roll, pitch, yaw = (v(f"MC_{s}_INT_LIM") for _, s in RATE_AXES)
     return RateGains(p=per_axis("P"), i=per_axis("I"), d=per_axis("D"), ff=per_axis("FF"),
-                     int_lim=tuple(v(f"MC_{s}_INT_LIM") for _, s in RATE_AXES), d_cutoff=v("IMU_DGYRO_CUTOFF"))
+                     int_lim=(roll, pitch, yaw), d_cutoff=v("IMU_DGYRO_CUTOFF"))
 
 
 def default_rate_gains() -> RateGains:

@@ -48,10 +48,10 @@ class WireMessage:
     def get_type(self) -> str:
         return self._type
 
-    def get_srcSystem(self) -> int:  # noqa: N802 (pymavlink's name)
+    def get_srcSystem(self) -> int:
         return self._sys
 
-    def get_srcComponent(self) -> int:  # noqa: N802
+    def get_srcComponent(self) -> int:
         return self._comp
 
 
@@ -78,7 +78,7 @@ class FastMessage:
         self._spec = tuple(spec)
 
     @classmethod
-    def from_class(cls, mav_cls) -> "FastMessage":
+    def from_class(cls, mav_cls) -> FastMessage:
         """The layout of a pymavlink message class."""
         types = dict(zip(mav_cls.fieldnames, mav_cls.fieldtypes))
         fields = []

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from fxt_offboard.base.airframe import Airframe
-from fxt_offboard.base.config import ConfigError, check_fields, field
+from fxt_offboard.base.config import ConfigError, field
 from fxt_offboard.mission.disturbance_specs import DisturbanceSpec
 from fxt_offboard.plant.disturbances import Composite, Disturbance
 from fxt_offboard.plant.vehicle_config import DEFAULT_LOOP_RATE_HZ, InitialState, Sensors, VehicleConfig

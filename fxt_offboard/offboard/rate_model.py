@@ -53,7 +53,7 @@ class RateLoopGains:
     d_cutoff: float
 
     @classmethod
-    def from_params(cls, params: Mapping[str, float]) -> "RateLoopGains":
+    def from_params(cls, params: Mapping[str, float]) -> RateLoopGains:
         """From the autopilot's parameter values (PX4's defaults for the missing ones), as the
         autopilot's law reads them (:func:`~fxt_offboard.control.rate_control.rate_gains_from_params`)."""
         g = rate_gains_from_params(params)

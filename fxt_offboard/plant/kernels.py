@@ -25,14 +25,22 @@ import math
 import numpy as np
 
 from fxt_offboard.base.airframe import rotor_wrench, spin_sum
+from fxt_offboard.base.arrays import F64, FloatBuf, Floats
 from fxt_offboard.base.compiled import A1, A2, compiled, jitable
-from fxt_offboard.base.rotations import angle_trig, body_from_world, euler_acceleration, euler_zyx_from_quat, world_from_body
+from fxt_offboard.base.rotations import (
+    angle_trig,
+    body_from_world,
+    euler_acceleration,
+    euler_zyx_from_quat,
+    world_from_body,
+)
 
 __all__ = [
     "PP_SIZE", "PP_MASS", "PP_GRAVITY", "PP_JR", "PP_J", "PP_RHO", "PP_LRHO", "PP_RHOBAR", "PP_OMEGA_MIN",
     "PP_OMEGA_MAX", "PP_LAG", "PP_DRAG", "PP_GRID",
     "DIST_COLS", "DIST_NONE", "DIST_CONSTANT", "DIST_STEP", "DIST_SINUSOID",
-    "disturbance_at", "thrust_torque", "clip_rotors", "derivatives", "derivatives_impl", "advance", "advance_impl", "truth", "truth_impl",
+    "disturbance_at", "thrust_torque", "clip_rotors", "derivatives", "derivatives_impl", "advance", "advance_impl",
+    "truth", "truth_impl",
 ]
 
 # plant parameters
@@ -50,7 +58,7 @@ DIST_COLS = 17
 
 
 @jitable
-def disturbance_at(dist, t, grid):
+def disturbance_at(dist: F64, t: float, grid: float) -> tuple[float, float, float, float, float, float]:
     """Sum of the table's components at time ``t``: (fx, fy, fz, mx, my, mz).
 
     With ``grid`` > 0 a time within 1e-9 grid spacings of a grid point ``k grid`` is evaluated at
@@ -95,14 +103,14 @@ def disturbance_at(dist, t, grid):
 
 
 @jitable
-def thrust_torque(pp, o0, o1, o2, o3):
+def thrust_torque(pp: Floats, o0: float, o1: float, o2: float, o3: float) -> tuple[float, float, float, float]:
     """Rotor speeds -> (T [N], tau_x, tau_y, tau_z [N m]) by (2.3) and (2.5), the airframe's
     layout (:func:`fxt_offboard.base.airframe.rotor_wrench`)."""
     return rotor_wrench(pp[PP_LRHO], pp[PP_RHO], pp[PP_RHOBAR], o0 * o0, o1 * o1, o2 * o2, o3 * o3)
 
 
 @jitable
-def clip_rotors(pp, u, out):
+def clip_rotors(pp: Floats, u: Floats, out: FloatBuf) -> bool:
     """Rotor-speed command -> [omega_min, omega_max]; False (``out`` untouched) when non-finite."""
     lo, hi = pp[PP_OMEGA_MIN], pp[PP_OMEGA_MAX]
     for i in range(4):
@@ -115,7 +123,8 @@ def clip_rotors(pp, u, out):
 
 
 @jitable
-def _rigid(pp, x, thrust, tx, ty, tz, om_r, d, out):
+def _rigid(pp: Floats, x: Floats, thrust: float, tx: float, ty: float, tz: float, om_r: float, d: Floats,
+           out: FloatBuf) -> None:
     """Derivatives of the 13 rigid-body states for a rotor wrench and a disturbance (into ``out``):
     the translational dynamics (2.2) and the rotational dynamics (2.4) in their body-rate Newton-Euler
     form (deviation D9, docs/design.md §2.2)."""
@@ -152,7 +161,7 @@ def _rigid(pp, x, thrust, tx, ty, tz, om_r, d, out):
 
 
 @jitable
-def _full(pp, x, cmd, d, out):
+def _full(pp: Floats, x: Floats, cmd: Floats, d: Floats, out: FloatBuf) -> None:
     """All 17 derivatives: ideal rotors (speeds = command) or first-order lag towards it."""
     lag = pp[PP_LAG]
     if lag > 0.0:
@@ -167,7 +176,7 @@ def _full(pp, x, cmd, d, out):
 
 
 @jitable
-def derivatives_impl(pp, dist, t, x, cmd, out):
+def derivatives_impl(pp: Floats, dist: F64, t: float, x: Floats, cmd: Floats, out: FloatBuf) -> None:
     """dx/dt for a clipped rotor command ``cmd`` [rad/s] (docs/design.md §2.2), into ``out`` (17)."""
     d = disturbance_at(dist, t, pp[PP_GRID])
     _full(pp, x, cmd, d, out)
@@ -177,7 +186,7 @@ derivatives = compiled(derivatives_impl, signature=f"void({A1}, {A2}, float64, {
 
 
 @jitable
-def _normalize_quat(x):
+def _normalize_quat(x: FloatBuf) -> None:
     n = 1.0 / math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
     x[6] *= n
     x[7] *= n
@@ -186,7 +195,7 @@ def _normalize_quat(x):
 
 
 @jitable
-def _advance_generic(pp, dist, t, x, cmd, h, n):
+def _advance_generic(pp: Floats, dist: F64, t: float, x: FloatBuf, cmd: Floats, h: float, n: int) -> None:
     """Plain RK4 on :func:`derivatives` (motor lag or drag: the velocity feeds back)."""
     grid = pp[PP_GRID]
     hh = 0.5 * h
@@ -211,7 +220,10 @@ def _advance_generic(pp, dist, t, x, cmd, h, n):
 
 
 @jitable
-def _stage(qw, qx, qy, qz, p, q, r, tm, tx, ty, tz, hq, d, ix, iy, iz, cx, cy, cz, inv_m, g):
+def _stage(qw: float, qx: float, qy: float, qz: float, p: float, q: float, r: float, tm: float,
+           tx: float, ty: float, tz: float, hq: float, d: Floats, ix: float, iy: float, iz: float,
+           cx: float, cy: float, cz: float, inv_m: float,
+           g: float) -> tuple[float, float, float, float, float, float, float, float, float, float]:
     """One RK4 stage of the ideal-rotor path: (q_wxyz', omega', vel') of the rigid body, (2.2) and
     (2.4) in body rates as in :func:`_rigid`."""
     return (
@@ -229,7 +241,7 @@ def _stage(qw, qx, qy, qz, p, q, r, tm, tx, ty, tz, hq, d, ix, iy, iz, cx, cy, c
 
 
 @jitable
-def advance_impl(pp, dist, t, x, u, h, n):
+def advance_impl(pp: Floats, dist: F64, t: float, x: FloatBuf, u: Floats, h: float, n: int) -> bool:
     """``n`` RK4 steps of length ``h`` from ``t`` with the rotor command ``u`` held (zero-order hold),
     ``x`` updated in place; False (``x`` untouched) for a non-finite command.
 
@@ -303,7 +315,7 @@ advance = compiled(advance_impl, signature=f"boolean({A1}, {A2}, float64, {A1}, 
 
 
 @jitable
-def truth_impl(pp, dist, t, x, u, xd, out):
+def truth_impl(pp: Floats, dist: F64, t: float, x: Floats, u: Floats, xd: FloatBuf, out: FloatBuf) -> bool:
     """The truth a lumped-disturbance observer is judged against, at ``t`` for the rotor command
     ``u``: the linear acceleration (inertial, m/s^2), the Euler-angle accelerations
     ``eta_dd = W^-1 (w_dot - W_dot eta_dot)`` (rad/s^2) and the external force (inertial, N) and

@@ -11,6 +11,7 @@ flies (:attr:`fxt_offboard.mission.Mission.vehicle`: its airframe, ``[initial]``
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -130,7 +131,7 @@ class VehicleConfig:
     inertia_scale: float | Vec3 = 1.0
     mass_scale: float = 1.0
     motor_lag: float = 0.0
-    disturbance: Disturbance = Composite([])
+    disturbance: Disturbance = dataclasses.field(default_factory=lambda: Composite([]))
     sensors: Sensors = Sensors()
 
     @property

@@ -18,17 +18,15 @@ import pymavlink
 import pytest
 from pymavlink import mavutil
 
+from fxt_offboard.analysis.flight_from_tlog import flight_from_tlog
 from fxt_offboard.control.controllers import make_controller
 from fxt_offboard.control.gains import load_profile
-from fxt_offboard.analysis.flight_from_tlog import flight_from_tlog
+from fxt_offboard.mavlink.px4 import AutoSub, Main
+from fxt_offboard.mavlink.tlog import TlogWriter
+from fxt_offboard.mavlink.transport import MemoryPipe, UdpEndpoint, endpoint_from_url, free_udp_ports
 from fxt_offboard.mission import load_mission
 from fxt_offboard.offboard.client import OffboardClient
-from fxt_offboard.offboard.flight import FlightError, FlightOutcome, FlyOptions, OffboardFlight
-from fxt_offboard.mavlink.px4 import AutoSub, Main
-from fxt_offboard.mavlink.transport import free_udp_ports
-from fxt_offboard.offboard.flight import fly_mission
-from fxt_offboard.mavlink.tlog import TlogWriter
-from fxt_offboard.mavlink.transport import MemoryPipe, UdpEndpoint, endpoint_from_url
+from fxt_offboard.offboard.flight import FlightError, FlightOutcome, FlyOptions, OffboardFlight, fly_mission
 from sitl.autopilot.server import SitlServer
 
 MISSIONS = Path(__file__).resolve().parents[2] / "missions"
@@ -53,7 +51,8 @@ def _fly(tlog: Path, output: str, via_runner: bool = False) -> Flown:
     """One lockstep flight of step_z: SITL thread + offboard in this thread; the SITL is stopped after."""
     p_sitl, p_off = free_udp_ports(2)
     url = f"udpin:127.0.0.1:{p_off}"
-    srv = SitlServer(STEP_Z.vehicle, [("offboard", UdpEndpoint(("127.0.0.1", p_sitl), ("127.0.0.1", p_off)))], lockstep=True)
+    srv = SitlServer(STEP_Z.vehicle, [("offboard", UdpEndpoint(("127.0.0.1", p_sitl), ("127.0.0.1", p_off)))],
+                     lockstep=True)
     th = threading.Thread(target=srv.run, daemon=True, name="sitl")
     opts = FlyOptions(output=output)
     t0 = time.perf_counter()
@@ -73,7 +72,8 @@ def _fly(tlog: Path, output: str, via_runner: bool = False) -> Flown:
                 ep.close()
         wall = time.perf_counter() - t0
         v = srv.vehicle
-        return Flown(out, tlog, srv.ap.commander.armed, v.on_ground, srv.ap.commander.landed, (srv.ap.commander.main, srv.ap.commander.sub), v.pos,
+        cmdr = srv.ap.commander
+        return Flown(out, tlog, cmdr.armed, v.on_ground, cmdr.landed, (cmdr.main, cmdr.sub), v.pos,
                      srv.ap.counters.setpoints_rejected, wall)
     finally:
         srv.stop()
@@ -307,7 +307,8 @@ def test_flying_with_no_autopilot_raises_after_the_connect_timeout(tmp_path):
 def test_flying_with_a_lockstep_sitl_that_stops_answering_raises_link_lost(tmp_path):
     # Given a lockstep SITL that is stopped shortly after the flight started
     p_sitl, p_off = free_udp_ports(2)
-    srv = SitlServer(STEP_Z.vehicle, [("offboard", UdpEndpoint(("127.0.0.1", p_sitl), ("127.0.0.1", p_off)))], lockstep=True)
+    srv = SitlServer(STEP_Z.vehicle, [("offboard", UdpEndpoint(("127.0.0.1", p_sitl), ("127.0.0.1", p_off)))],
+                     lockstep=True)
     srv_sim_limit = 0.2  # s of simulated time, then run() returns (the SITL "dies")
     ep = endpoint_from_url(f"udpin:127.0.0.1:{p_off}")
     th = threading.Thread(target=srv.run, kwargs={"max_sim_time": srv_sim_limit}, daemon=True)

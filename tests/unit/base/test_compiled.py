@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from fxt_offboard.base.compiled import COMPILED_SOURCES, compiled, hypot, source_stamp
 
 # compiled as the cores are (which registers the jitable hypot with numba first), not cached
@@ -73,7 +74,8 @@ def test_processes_starting_on_an_empty_cache_compile_a_core_once(tmp_path):
 
     env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
     # Given the lock of a core held, and two processes started on an empty cache that both need it
-    lock = subprocess.run([sys.executable, "-c", "from fxt_offboard.plant import kernels as K; print(K.truth.lock_path())"],
+    code = "from fxt_offboard.plant import kernels as K; print(K.truth.lock_path())"
+    lock = subprocess.run([sys.executable, "-c", code],
                           env=env, capture_output=True, text=True, check=True).stdout.strip()
     Path(lock).parent.mkdir(exist_ok=True)
     with open(lock, "a") as f:

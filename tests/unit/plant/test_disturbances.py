@@ -8,7 +8,6 @@ import numpy as np
 import pytest
 
 from fxt_offboard.base.airframe import load_airframe
-from fxt_offboard.plant.kernels import disturbance_at
 from fxt_offboard.plant.disturbances import (
     ZERO6,
     Composite,
@@ -19,6 +18,7 @@ from fxt_offboard.plant.disturbances import (
     paper_force,
     paper_moment,
 )
+from fxt_offboard.plant.kernels import disturbance_at
 
 J0 = load_airframe("paper_quad").inertia
 PI = math.pi

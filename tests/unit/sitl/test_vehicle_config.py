@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+from pathlib import Path
 
 import pytest
 from pymavlink.dialects.v20 import common as M
@@ -73,8 +74,8 @@ def test_the_sitl_ticks_at_the_vehicles_own_loop_rate(rate):
 
 def test_a_lockstep_flight_with_two_rates_is_refused_in_one_line(tmp_path, capsys):
     # Given a mission whose autopilot loop (500 Hz) differs from its control rate (250 Hz)
-    src = load_mission("hover").source
-    text = open(src).read().replace('airframe = "', 'autopilot_rate_hz = 500.0\nairframe = "', 1)
+    src = Path(load_mission("hover").source)
+    text = src.read_text().replace('airframe = "', 'autopilot_rate_hz = 500.0\nairframe = "', 1)
     path = tmp_path / "two_rates.toml"
     path.write_text(text)
     assert load_mission(path).autopilot_rate_hz == 500.0
@@ -90,9 +91,9 @@ def test_a_lockstep_flight_with_two_rates_is_refused_in_one_line(tmp_path, capsy
 def test_an_autopilot_rate_that_does_not_divide_the_plant_rate_is_named(tmp_path):
     from fxt_offboard.base.config import ConfigError
 
-    src = load_mission("hover").source
+    src = Path(load_mission("hover").source)
     path = tmp_path / "bad_rate.toml"
-    path.write_text(open(src).read().replace('airframe = "', 'autopilot_rate_hz = 300.0\nairframe = "', 1))
+    path.write_text(src.read_text().replace('airframe = "', 'autopilot_rate_hz = 300.0\nairframe = "', 1))
     with pytest.raises(ConfigError) as info:
         load_mission(path)
     assert info.value.key == "mission.autopilot_rate_hz"
