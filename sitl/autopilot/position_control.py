@@ -239,6 +239,14 @@ class PositionController:
     ``mass`` [kg] and ``gravity`` [m/s^2] give the hover thrust ``m g``; ``thrust_max`` [N] is the
     airframe's collective limit (lowered further by ``PositionGains.thrust_max``).
 
+    One :meth:`step` runs PX4's stages in PX4's order, each a method named after its PX4 counterpart
+    in ``PositionControl.cpp``: :meth:`_set_state`, :meth:`_set_input_setpoint`,
+    :meth:`_set_constraints`, then :meth:`_update` (:meth:`_position_control`, then
+    :meth:`_velocity_control`, which runs :meth:`_acceleration_control`), then
+    :meth:`_get_attitude_setpoint` and :meth:`_get_local_position_setpoint`. As in PX4, the stages
+    share the controller's members (the ``_pos*``, ``_vel*``, ``_acc*``, ``_thr*``, ``_yaw*`` below);
+    they are valid during one :meth:`step` only.
+
     After each :meth:`step` the intermediate setpoints are available as ``vel_sp``, ``acc_sp`` and
     ``thrust_sp`` (ENU, SI) for logging.
     """
@@ -271,6 +279,22 @@ class PositionController:
         self._vel_int = [0.0, 0.0, 0.0]
         self._vel_prev: V3 | None = None
         self._vel_dot = [0.0, 0.0, 0.0]
+        # one step's inputs and stage results (PX4's members of the same names)
+        self._pos: V3 = (0.0, 0.0, 0.0)
+        self._vel: V3 = (0.0, 0.0, 0.0)
+        self._q: Quat = (1.0, 0.0, 0.0, 0.0)
+        self._pos_sp: V3 = (NAN, NAN, NAN)
+        self._vel_ff: V3 = (NAN, NAN, NAN)
+        self._acc_ff: V3 | None = None
+        self._yaw_sp_in: float | None = None
+        self._yawspeed_sp = 0.0
+        self._lim_vel_xy = pos_gains.vel_max_xy
+        self._lim_vel_up = pos_gains.vel_max_up
+        self._lim_vel_down = pos_gains.vel_max_down
+        self._vel_sp: V3 = (0.0, 0.0, 0.0)
+        self._acc_sp = [0.0, 0.0, 0.0]
+        self._thr_sp = [0.0, 0.0, 0.0]
+        self._yaw_sp = 0.0
 
     @property
     def vel_integral(self) -> V3:
@@ -300,67 +324,116 @@ class PositionController:
         gains' speed limits for this call (takeoff, landing and cruise speeds). ``acc_ff`` [m/s^2, ENU, NaN
         components ignored] is added to the velocity loop's output, and is the whole acceleration
         setpoint of an axis with neither position nor velocity (PX4 ``addIfNotNanVector3f``).
+
+        The calls of PX4's ``MulticopterPositionControl::Run`` to its ``PositionControl``, then
+        ``mc_att_control``; every input is checked before any state changes.
         """
         if not (dt > 0.0 and math.isfinite(dt)):
             raise ValueError(f"dt must be > 0 s, got {dt!r}")
-        g = self.gains
-        grav = self.gravity
-        t_min, t_max = self.thrust_limits
+        self._set_state(pos, vel, q_wxyz)
+        self._set_input_setpoint(pos_sp_enu, vel_sp_enu, yaw_sp_enu, yaw_rate_ff, acc_ff)
+        self._set_constraints(speed_up, speed_down, speed_xy)
+        self._update(dt)
+        thrust, q_sp = self._get_attitude_setpoint()
+        rate_sp = self.attitude.step(q_sp, self._q, self._yawspeed_sp)
+        self._get_local_position_setpoint()
+        return thrust, rate_sp, q_sp
+
+    # ------------------------------------------------------------------ inputs (PX4 set*)
+    def _set_state(self, pos: Sequence[float], vel: Sequence[float], q_wxyz: Sequence[float]) -> None:
+        """The estimate: position [m], velocity [m/s] (ENU), attitude (PX4 ``PositionControl::setState``)."""
         p = (float(pos[0]), float(pos[1]), float(pos[2]))
         v = (float(vel[0]), float(vel[1]), float(vel[2]))
         if not all(math.isfinite(c) for c in (*p, *v)):
             raise ValueError("non-finite position or velocity estimate")
-        q = quat_normalize(q_wxyz)
+        self._pos, self._vel = p, v
+        self._q = quat_normalize(q_wxyz)
+
+    def _set_input_setpoint(self, pos_sp_enu: Sequence[float] | None, vel_sp_enu: Sequence[float] | None,
+                            yaw_sp_enu: float | None, yaw_rate_ff: float, acc_ff: Sequence[float] | None) -> None:
+        """Position, velocity, acceleration, yaw and yaw-rate setpoints, NaN (None) = not given
+        (PX4 ``PositionControl::setInputSetpoint``)."""
         psp = (NAN, NAN, NAN) if pos_sp_enu is None else tuple(float(c) for c in pos_sp_enu)
         vff = (NAN, NAN, NAN) if vel_sp_enu is None else tuple(float(c) for c in vel_sp_enu)
         if len(psp) != 3 or len(vff) != 3 or any(math.isinf(c) for c in (*psp, *vff)):
             raise ValueError("setpoints need 3 components, finite or NaN")
+        self._pos_sp, self._vel_ff = psp, vff
+        self._acc_ff = None if acc_ff is None else (float(acc_ff[0]), float(acc_ff[1]), float(acc_ff[2]))
+        self._yaw_sp_in = yaw_sp_enu
+        self._yawspeed_sp = yaw_rate_ff
 
-        # --- position P -> velocity setpoint (PositionControl::_positionControl)
-        kpp = (g.pos_p[0], g.pos_p[0], g.pos_p[1])
-        vp = [0.0 if math.isnan(psp[i]) else kpp[i] * (psp[i] - p[i]) for i in range(3)]
-        vf = [0.0 if math.isnan(c) else c for c in vff]
+    def _set_constraints(self, speed_up: float | None, speed_down: float | None, speed_xy: float | None) -> None:
+        """This period's speed limits [m/s]: the gains' own, lowered horizontally and replaced
+        vertically where given (PX4 ``PositionControl::setConstraints``)."""
+        g = self.gains
         vxy_max = g.vel_max_xy if speed_xy is None else min(float(speed_xy), g.vel_max_xy)
         if not (vxy_max > 0.0 and math.isfinite(vxy_max)):
             raise ValueError("horizontal speed limit must be > 0 m/s")
-        vx, vy = _constrain_xy(vp, vf, vxy_max)
         up = g.vel_max_up if speed_up is None else float(speed_up)
         down = g.vel_max_down if speed_down is None else float(speed_down)
         if not (up > 0.0 and down > 0.0 and math.isfinite(up) and math.isfinite(down)):
             raise ValueError("vertical speed limits must be > 0 m/s")
-        vz = _clamp(vp[2] + vf[2], -down, up)
-        vsp = (vx, vy, vz)
+        self._lim_vel_xy, self._lim_vel_up, self._lim_vel_down = vxy_max, up, down
 
-        # --- velocity PID -> acceleration setpoint (_velocityControl), D on the measured acceleration
-        vd = self._vel_dot
+    # ------------------------------------------------------------------ the loops (PX4 update)
+    def _update(self, dt: float) -> None:
+        """Position, then velocity (and acceleration) control, then the yaw setpoint: the current
+        heading where none is given (PX4 ``PositionControl::update``; PX4 also returns whether the
+        acceleration setpoint is finite, which the checks of the inputs make sure of here)."""
+        self._position_control()
+        self._velocity_control(dt)
+        y = self._yaw_sp_in
+        self._yaw_sp = yaw_from_quat(self._q) if y is None or math.isnan(y) else float(y)
+
+    def _position_control(self) -> None:
+        """Position P -> velocity setpoint: the P part plus the feed-forward, horizontally within
+        the speed limit with the P part first, vertically clamped (PX4
+        ``PositionControl::_positionControl``, ``ControlMath::constrainXY``)."""
+        g, p, psp = self.gains, self._pos, self._pos_sp
+        kpp = (g.pos_p[0], g.pos_p[0], g.pos_p[1])
+        vp = [0.0 if math.isnan(psp[i]) else kpp[i] * (psp[i] - p[i]) for i in range(3)]
+        vf = [0.0 if math.isnan(c) else c for c in self._vel_ff]
+        vx, vy = _constrain_xy(vp, vf, self._lim_vel_xy)
+        vz = _clamp(vp[2] + vf[2], -self._lim_vel_down, self._lim_vel_up)
+        self._vel_sp = (vx, vy, vz)
+
+    def _velocity_derivative(self, dt: float) -> None:
+        """The measured acceleration for the D term: the velocity's difference quotient, low-passed
+        at ``vel_d_cutoff`` (PX4 computes it in ``MulticopterPositionControl`` and passes it to
+        ``setState`` as ``acceleration``)."""
+        g, v, vd = self.gains, self._vel, self._vel_dot
         if self._vel_prev is not None:
             a = 1.0 if g.vel_d_cutoff <= 0.0 else 1.0 - math.exp(-2.0 * math.pi * g.vel_d_cutoff * dt)
             for i in range(3):
                 vd[i] += a * ((v[i] - self._vel_prev[i]) / dt - vd[i])
         self._vel_prev = v
+
+    def _velocity_control(self, dt: float) -> None:
+        """Velocity PID (D on the measured acceleration) -> acceleration setpoint, plus the
+        acceleration feed-forward; then :meth:`_acceleration_control`; then vertical anti-windup,
+        vertical priority within the thrust limit (with a horizontal margin), horizontal tracking
+        anti-windup and the integrator (PX4 ``PositionControl::_velocityControl``)."""
+        g, grav = self.gains, self.gravity
+        t_min, t_max = self.thrust_limits
+        self._velocity_derivative(dt)
+        v, vsp, vd, vi = self._vel, self._vel_sp, self._vel_dot, self._vel_int
         kvp = (g.vel_p[0], g.vel_p[0], g.vel_p[1])
         kvi = (g.vel_i[0], g.vel_i[0], g.vel_i[1])
         kvd = (g.vel_d[0], g.vel_d[0], g.vel_d[1])
         err = [vsp[i] - v[i] for i in range(3)]
-        vi = self._vel_int
         acc = [kvp[i] * err[i] + vi[i] - kvd[i] * vd[i] for i in range(3)]
-        if acc_ff is not None:
-            for i in range(3):
-                a_i = float(acc_ff[i])
+        if self._acc_ff is not None:
+            for i, a_i in enumerate(self._acc_ff):
                 if math.isnan(a_i):
                     continue
-                if math.isnan(psp[i]) and math.isnan(vff[i]):
+                if math.isnan(self._pos_sp[i]) and math.isnan(self._vel_ff[i]):
                     acc[i] = a_i  # acceleration alone on this axis: no velocity loop
                     err[i] = 0.0
                 else:
                     acc[i] += a_i
-
-        # --- acceleration -> thrust vector (_accelerationControl), horizontal and vertical decoupled
-        bz = _limit_tilt((acc[0], acc[1], grav), g.tilt_max)
-        thrust_z = self.hover_thrust * (acc[2] + grav) / grav  # PX4: hover thrust scaled by (a_z + g) / g
-        collective = max(thrust_z / bz[2], t_min)
-        thr = [bz[0] * collective, bz[1] * collective, bz[2] * collective]
-
+        self._acc_sp = acc
+        self._acceleration_control()
+        thr = self._thr_sp
         # vertical anti-windup: stop integrating into a thrust limit
         if (thr[2] <= t_min and err[2] <= 0.0) or (thr[2] >= t_max and err[2] >= 0.0):
             err[2] = 0.0
@@ -385,16 +458,32 @@ class PositionController:
             vi[i] += kvi[i] * err[i] * dt
         vi[2] = _clamp(vi[2], -grav, grav)
 
-        # --- thrust vector + yaw -> attitude setpoint -> body rates (mc_att_control)
-        yaw = yaw_from_quat(q) if yaw_sp_enu is None or math.isnan(yaw_sp_enu) else float(yaw_sp_enu)
-        q_sp = attitude_from_thrust_yaw(thr, yaw)
-        rate_sp = self.attitude.step(q_sp, q, yaw_rate_ff)
-        thrust = math.sqrt(thr[0] * thr[0] + thr[1] * thr[1] + thr[2] * thr[2])
+    def _acceleration_control(self) -> None:
+        """Acceleration setpoint -> thrust vector [N]: the thrust axis from the horizontal part and
+        ``g``, tilt limited; the collective from the vertical part, the hover thrust scaled by
+        ``(a_z + g) / g`` and projected on that axis, at least ``thrust_min`` (PX4
+        ``PositionControl::_accelerationControl``, ``ControlMath::limitTilt``)."""
+        acc, grav = self._acc_sp, self.gravity
+        bz = _limit_tilt((acc[0], acc[1], grav), self.gains.tilt_max)
+        thrust_z = self.hover_thrust * (acc[2] + grav) / grav
+        collective = max(thrust_z / bz[2], self.thrust_limits[0])
+        self._thr_sp = [bz[0] * collective, bz[1] * collective, bz[2] * collective]
 
-        self.vel_sp = vsp
+    # ------------------------------------------------------------------ outputs (PX4 get*)
+    def _get_attitude_setpoint(self) -> tuple[float, Quat]:
+        """``(collective thrust [N], q_sp_wxyz)``: the attitude whose z axis is the thrust vector,
+        at the yaw setpoint (PX4 ``PositionControl::getAttitudeSetpoint``, ``ControlMath::bodyzToAttitude``)."""
+        thr = self._thr_sp
+        q_sp = attitude_from_thrust_yaw(thr, self._yaw_sp)
+        return math.sqrt(thr[0] * thr[0] + thr[1] * thr[1] + thr[2] * thr[2]), q_sp
+
+    def _get_local_position_setpoint(self) -> None:
+        """The period's velocity, acceleration and thrust setpoints into ``vel_sp``, ``acc_sp``,
+        ``thrust_sp`` (PX4 ``PositionControl::getLocalPositionSetpoint``)."""
+        acc, thr = self._acc_sp, self._thr_sp
+        self.vel_sp = self._vel_sp
         self.acc_sp = (acc[0], acc[1], acc[2])
         self.thrust_sp = (thr[0], thr[1], thr[2])
-        return thrust, rate_sp, q_sp
 
 
 def _limit_tilt(v: Sequence[float], tilt_max: float) -> V3:
