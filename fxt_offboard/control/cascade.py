@@ -1,5 +1,6 @@
 """The cascade of docs/design.md §3, one controller tick, compiled: the one implementation of the
-four controllers' laws (AFxTDOBC, ESOBC, FTBC, BC), read equation by equation in :func:`_tick`.
+four controllers' laws (AFxTDOBC, ESOBC, FTBC, BC): :func:`_tick` calls the stages of §11 in turn, one
+function each, read equation by equation.
 
 Everything a controller is lives in two flat float arrays, so that one compiled function serves a
 single controller (:class:`~fxt_offboard.control.controllers.CascadeController`), a closed loop and
@@ -205,23 +206,11 @@ def _mj(s):
 
 
 @jitable
-def _tick(cp, cs, inp, out, err):
-    """One tick of docs/design.md §11 for valid inputs; the command and telemetry into ``out``."""
-    m, g = cp[CP_MASS], cp[CP_GRAVITY]
-    pos = (inp[IN_POS], inp[IN_POS + 1], inp[IN_POS + 2])
-    vel = (inp[IN_VEL], inp[IN_VEL + 1], inp[IN_VEL + 2])
-    euler = (inp[IN_EULER], inp[IN_EULER + 1], inp[IN_EULER + 2])
-    phi, theta, psi = euler
-    w_b = (inp[IN_OMEGA], inp[IN_OMEGA + 1], inp[IN_OMEGA + 2])
-    ref_pos = (inp[IN_REF_POS], inp[IN_REF_POS + 1], inp[IN_REF_POS + 2])
-    ref_vel = (inp[IN_REF_VEL], inp[IN_REF_VEL + 1], inp[IN_REF_VEL + 2])
-    ref_yaw, ref_yaw_rate, dt = inp[IN_REF_YAW], inp[IN_REF_YAW_RATE], inp[IN_DT]
-    clamp = cp[CP_CLAMP] != 0.0
-    v3a, v3b = np.empty(3), np.empty(3)
-    if cp[CP_SHAPE_T] > 0.0:
-        ref_pos, ref_vel = _shaped(cp, cs, pos, ref_pos, ref_vel, dt)
-
-    # --- position loop, step 1 (3.1)-(3.3): e1, virtual velocity v*
+def _position_step1(cp, cs, pos, vel, ref_pos, ref_vel, dt, v3a, v3b, err):
+    """Position loop, step 1 (docs/design.md §4.1, §11 step 2): ``e1 = xi - xi_d`` (3.1), the
+    virtual velocity ``v* = xi_d_dot - K1 sig(e1) - B1 sig(e1)`` (3.3), bounded by the
+    saturation-aware law of §4.2 when it is on, the FxT command filter (3.4) -> ``(v_d[k],
+    v_d_dot[k])`` and ``e2 = v - v_d`` (3.5). Returns ``(e1 as step 2 uses it, v_d, v_d_dot, e2)``."""
     e1 = (pos[0] - ref_pos[0], pos[1] - ref_pos[1], pos[2] - ref_pos[2])
     fb = (_stab(cp, 0, 0, e1[0], err), _stab(cp, 0, 1, e1[1], err), _stab(cp, 0, 2, e1[2], err))
     e1_c = e1
@@ -229,65 +218,98 @@ def _tick(cp, cs, inp, out, err):
         fb, e1_c = _saturation_aware(cp[CP_SAT_V], cp[CP_SAT_A], e1, fb)
     v_star = (ref_vel[0] - fb[0], ref_vel[1] - fb[1], ref_vel[2] - fb[2])
     fxt_filter_step(cs[CS_FPOS:CS_FPOS + 3], cs[CS_INIT:CS_INIT + 1], cp[CP_ISIG_POS:CP_ISIG_POS + 3], cp[CP_A],
-                    cp[CP_B], clamp, v_star, dt, v3a, v3b, err)  # (3.4)
+                    cp[CP_B], cp[CP_CLAMP] != 0.0, v_star, dt, v3a, v3b, err)
     v_d = (v3a[0], v3a[1], v3a[2])
     v_d_dot = (v3b[0], v3b[1], v3b[2])
-    e2 = (vel[0] - v_d[0], vel[1] - v_d[1], vel[2] - v_d[2])
+    return e1_c, v_d, v_d_dot, (vel[0] - v_d[0], vel[1] - v_d[1], vel[2] - v_d[2])
 
-    # --- disturbance estimate d_hat[k] (algebraic in the current measurement)
+
+@jitable
+def _translational_estimate(cp, cs, pos, vel, dt, v3a, err):
+    """The translational disturbance estimate ``d_hat[k]`` (AFxTDO (3.7), the ESO of docs/design.md
+    §9, zero without an observer), algebraic in the current measurement (§11 step 3), and the one
+    step 2 uses: ``d_hat`` through the Q-filter of §7.5 (``q_tau = 0``: unfiltered). Returns both."""
     _obs_estimate(cp, cs, CP_OBS_T, CS_OBS_T, 3, pos, vel, v3a, err)
     d_hat = (v3a[0], v3a[1], v3a[2])
     lowpass_step(cs[CS_QF:CS_QF + 3], cp[CP_QTAU], d_hat, dt, v3a)
-    d_use = (v3a[0], v3a[1], v3a[2])
+    return d_hat, (v3a[0], v3a[1], v3a[2])
 
-    # --- step 2 (3.5)/(3.26): u_xi = v_d_dot - d_hat - e1 - K2 sig(e2) - B2 sig(e2)
+
+@jitable
+def _position_step2(cp, psi, ref_yaw, e1_c, v_d_dot, d_use, e2, err):
+    """Position loop, step 2 (docs/design.md §4.1): the virtual control
+    ``u_xi = v_d_dot - d_hat - e1 - K2 sig(e2) - B2 sig(e2)`` (3.5)/(3.26), then the thrust and
+    attitude it asks for, ``(T_d, phi_c, theta_c)`` by (3.41) within the thrust and tilt limits, at
+    the measured or the reference heading (``CP_PSI_MEAS``, deviations D18, D25). Returns
+    ``(T_d, eta_c = (phi_c, theta_c, psi_d), whether a limit was active)``."""
     u = (v_d_dot[0] - d_use[0] - e1_c[0] - _stab(cp, 1, 0, e2[0], err),
          v_d_dot[1] - d_use[1] - e1_c[1] - _stab(cp, 1, 1, e2[1], err),
          v_d_dot[2] - d_use[2] - e1_c[2] - _stab(cp, 1, 2, e2[2], err))
     psi_r = psi if cp[CP_PSI_MEAS] != 0.0 else ref_yaw
-    thrust_d, phi_c, theta_c, limited = thrust_attitude(u, psi_r, m, g, cp[CP_FZ_MIN], cp[CP_TILT_MAX])  # (3.41)
-    eta_c = (phi_c, theta_c, ref_yaw)
+    thrust_d, phi_c, theta_c, limited = thrust_attitude(u, psi_r, cp[CP_MASS], cp[CP_GRAVITY], cp[CP_FZ_MIN],
+                                                        cp[CP_TILT_MAX])
+    return thrust_d, (phi_c, theta_c, ref_yaw), limited
 
-    # --- attitude reference prefilter (docs/design.md §5)
+
+@jitable
+def _attitude_reference(cp, cs, eta_c, ref_yaw_rate, dt, v3a, v3b):
+    """The attitude reference prefilter (docs/design.md §5, §11 step 4): ``eta_c`` -> ``(eta_d[k],
+    eta_d_dot[k])``, the reference's yaw rate added to ``eta_d_dot`` when non-zero."""
     prefilter_step(cs[CS_PRE_ETA:CS_PRE_ETA + 3], cs[CS_PRE_RATE:CS_PRE_RATE + 3], cs[CS_INIT + 2:CS_INIT + 3],
                    cp[CP_WF], eta_c, dt, v3a, v3b)
     eta_d = (v3a[0], v3a[1], v3a[2])
     eta_d_dot = (v3b[0], v3b[1], v3b[2])
     if ref_yaw_rate != 0.0:
         eta_d_dot = (eta_d_dot[0], eta_d_dot[1], eta_d_dot[2] + ref_yaw_rate)
+    return eta_d, eta_d_dot
 
-    # --- attitude loop, step 3 (3.42)/(3.47)
-    tr = angle_trig(phi, theta)
-    eta_dot = w_inv_mul(tr, w_b)
-    e3 = (phi - eta_d[0], theta - eta_d[1], wrap_pi(psi - eta_d[2]))
+
+@jitable
+def _attitude_step3(cp, cs, euler, eta_d, eta_d_dot, dt, v3a, v3b, err):
+    """Attitude loop, step 3 (docs/design.md §6.1, §6.2): ``e3 = eta - eta_d`` (3.42, yaw wrapped),
+    ``w* = eta_d_dot - K3 sig(e3) - B3 sig(e3)`` (3.47) and the FxT command filter (3.49) ->
+    ``(w_d[k], w_d_dot[k])``. Returns ``(e3, w_d, w_d_dot)``."""
+    e3 = (euler[0] - eta_d[0], euler[1] - eta_d[1], wrap_pi(euler[2] - eta_d[2]))
     w_star = (eta_d_dot[0] - _stab(cp, 2, 0, e3[0], err), eta_d_dot[1] - _stab(cp, 2, 1, e3[1], err),
               eta_d_dot[2] - _stab(cp, 2, 2, e3[2], err))
     fxt_filter_step(cs[CS_FATT:CS_FATT + 3], cs[CS_INIT + 1:CS_INIT + 2], cp[CP_ISIG_ATT:CP_ISIG_ATT + 3], cp[CP_A],
-                    cp[CP_B], clamp, w_star, dt, v3a, v3b, err)  # (3.49)
-    w_d = (v3a[0], v3a[1], v3a[2])
-    w_d_dot = (v3b[0], v3b[1], v3b[2])
+                    cp[CP_B], cp[CP_CLAMP] != 0.0, w_star, dt, v3a, v3b, err)
+    return e3, (v3a[0], v3a[1], v3a[2]), (v3b[0], v3b[1], v3b[2])
+
+
+@jitable
+def _attitude_step4(cp, cs, tr, euler, eta_dot, w_b, e3, w_d, w_d_dot, v3a, err):
+    """Attitude loop, step 4 (docs/design.md §6.3): ``e4 = eta_dot - w_d`` (3.50), the Coriolis term
+    ``Cn`` (deviations D8, D9; zero with ``coriolis = false``), the rotational estimate ``tau_hat[k]``
+    (AFxTDO (3.52), the ESO of §9, zero without an observer) and the normalized torque
+    ``tau_n = Cn + w_d_dot - e3 - tau_hat - K4 sig(e4) - B4 sig(e4)`` (3.60) [rad/s^2].
+    Returns ``(tau_n, Cn, tau_hat)``."""
     e4 = (eta_dot[0] - w_d[0], eta_dot[1] - w_d[1], eta_dot[2] - w_d[2])
     j0 = (cp[CP_J0], cp[CP_J0 + 1], cp[CP_J0 + 2])
     cn = coriolis_n(tr, eta_dot, w_b, j0) if cp[CP_CORIOLIS] != 0.0 else (0.0, 0.0, 0.0)
     _obs_estimate(cp, cs, CP_OBS_R, CS_OBS_R, 4, euler, eta_dot, v3a, err)
     tau_hat = (v3a[0], v3a[1], v3a[2])
-
-    # --- step 4 (3.60) + Cn (deviation D8, docs/design.md §6.3): normalized torque [rad/s^2]
     tau_n = (cn[0] + w_d_dot[0] - e3[0] - tau_hat[0] - _stab(cp, 3, 0, e4[0], err),
              cn[1] + w_d_dot[1] - e3[1] - tau_hat[1] - _stab(cp, 3, 1, e4[1], err),
              cn[2] + w_d_dot[2] - e3[2] - tau_hat[2] - _stab(cp, 3, 2, e4[2], err))
+    return tau_n, cn, tau_hat
 
-    # --- normalized -> physical torque (docs/design.md §6.4): tau_b = J0 (W tau_n) + Jr Om_r (w x e3)
+
+@jitable
+def _torque_allocation(cp, cs, tr, w_b, thrust_d, tau_n, out, err):
+    """Normalized -> physical torque (docs/design.md §6.4),
+    ``tau_b = J0 ⊙ (W(eta) tau_n) + Jr Om_r,prev (w_b × e3)`` (the gyroscopic term with ``CP_GYRO``),
+    then the allocation with yaw-first desaturation (§8, §11 step 6): the rotor speeds and what
+    they apply into ``out``, their signed sum ``Om_r`` kept for the next tick's gyroscopic term.
+    Returns ``(T_app, tau_app, Om_r)``."""
     wt = w_mul(tr, tau_n)
-    gyro_comp = cp[CP_GYRO] != 0.0
-    if gyro_comp:
+    if cp[CP_GYRO] != 0.0:
         h = cp[CP_JR] * cs[CS_OM_R]
         gyro = (h * w_b[1], -h * w_b[0], 0.0)
     else:
         gyro = (0.0, 0.0, 0.0)
+    j0 = (cp[CP_J0], cp[CP_J0 + 1], cp[CP_J0 + 2])
     tau_b = (j0[0] * wt[0] + gyro[0], j0[1] * wt[1] + gyro[1], j0[2] * wt[2] + gyro[2])
-
-    # --- allocation (docs/design.md §8) and what was actually applied
     om = out[OUT_ROTOR:OUT_ROTOR + 4]
     t_app, tq0, tq1, tq2, sat, ok = allocate(cp[CP_L], cp[CP_RHO], cp[CP_RHOBAR], cp[CP_LO2], cp[CP_HI2], thrust_d,
                                              tau_b[0], tau_b[1], tau_b[2], om)
@@ -295,10 +317,20 @@ def _tick(cp, cs, inp, out, err):
         err[0] = 1.0
     om_r = -om[0] + om[1] - om[2] + om[3]
     cs[CS_OM_R] = om_r
+    out[OUT_THRUST] = t_app
+    out[OUT_TORQUE], out[OUT_TORQUE + 1], out[OUT_TORQUE + 2] = tq0, tq1, tq2
+    out[OUT_SAT] = 1.0 if sat else 0.0
+    return t_app, (tq0, tq1, tq2), om_r
 
-    # --- observer updates with the applied inputs (docs/design.md §7.1, §11 step 7); with
-    # CP_MEAS_ROTOR and measured speeds, the wrench of the speeds the rotors actually turn at
-    t_obs, q_obs, om_r_obs = t_app, (tq0, tq1, tq2), om_r
+
+@jitable
+def _observer_models(cp, inp, tr, psi, w_b, cn, t_app, tau_app, om_r):
+    """The model accelerations the observers advance with (docs/design.md §6.4, §7.1): of the
+    applied thrust and torque, or, with ``CP_MEAS_ROTOR`` and measured speeds, of the wrench the
+    rotors actually turn at. ``(T/m) R(eta) e3 - g e3`` and ``W^-1 (J0^-1 ⊙ (tau - Jr Om_r (w_b × e3)))
+    - Cn``; returns ``(translational, rotational)``."""
+    m, g = cp[CP_MASS], cp[CP_GRAVITY]
+    t_obs, q_obs, om_r_obs = t_app, tau_app, om_r
     if cp[CP_MEAS_ROTOR] != 0.0:
         m0, m1, m2, m3 = inp[IN_ROTOR], inp[IN_ROTOR + 1], inp[IN_ROTOR + 2], inp[IN_ROTOR + 3]
         if math.isfinite(m0 + m1 + m2 + m3):
@@ -307,23 +339,24 @@ def _tick(cp, cs, inp, out, err):
     r13, r23, r33 = thrust_axis(tr, psi)
     ta = t_obs / m
     trans_model = (ta * r13, ta * r23, ta * r33 - g)
-    if gyro_comp:
+    if cp[CP_GYRO] != 0.0:
         h = cp[CP_JR] * om_r_obs
         net = (q_obs[0] - h * w_b[1], q_obs[1] + h * w_b[0], q_obs[2])
     else:
         net = q_obs
+    j0 = (cp[CP_J0], cp[CP_J0 + 1], cp[CP_J0 + 2])
     tau_n_app = w_inv_mul(tr, (net[0] / j0[0], net[1] / j0[1], net[2] / j0[2]))
-    rot_model = (tau_n_app[0] - cn[0], tau_n_app[1] - cn[1], tau_n_app[2] - cn[2])
-    _obs_update(cp, cs, CP_OBS_T, CS_OBS_T, pos, vel, trans_model, dt, err)
-    _obs_update(cp, cs, CP_OBS_R, CS_OBS_R, euler, eta_dot, rot_model, dt, err)
+    return trans_model, (tau_n_app[0] - cn[0], tau_n_app[1] - cn[1], tau_n_app[2] - cn[2])
 
-    # --- the command and the telemetry
-    rate_sp = w_mul(tr, w_d)
-    out[OUT_THRUST] = t_app
-    out[OUT_TORQUE], out[OUT_TORQUE + 1], out[OUT_TORQUE + 2] = tq0, tq1, tq2
+
+@jitable
+def _put_outputs(cp, cs, out, rate_sp, thrust_d, eta_c, eta_d, eta_d_dot, v_d, d_hat, tau_hat, trans_model, rot_model,
+                 limited):
+    """The rest of the command (docs/design.md §3: the body-rate setpoint ``W(eta) w_d``, the
+    requested ``T_d``; valid) and the telemetry of ``ControllerStatus`` (the estimates NaN without
+    an observer, the adaptive gains ``h_hat``, ``lambda_hat`` of the AFxTDOs)."""
     out[OUT_RATE_SP], out[OUT_RATE_SP + 1], out[OUT_RATE_SP + 2] = rate_sp
     out[OUT_THRUST_SP] = thrust_d
-    out[OUT_SAT] = 1.0 if sat else 0.0
     out[OUT_VALID] = 1.0
     _put3(out, OUT_EULER_CMD, eta_c)
     _put3(out, OUT_EULER_DES, eta_d)
@@ -340,6 +373,37 @@ def _tick(cp, cs, inp, out, err):
             out[OUT_H_HAT_T + i] = cs[CS_OBS_T + 3 + i]
             out[OUT_H_HAT_R + i] = cs[CS_OBS_R + 3 + i]
     out[OUT_TILT_LIMITED] = 1.0 if limited else 0.0
+
+
+@jitable
+def _tick(cp, cs, inp, out, err):
+    """One tick of docs/design.md §11 for valid inputs, stage by stage; the command and telemetry
+    into ``out``. ``v3a``, ``v3b`` receive the filters' and observers' outputs."""
+    pos = (inp[IN_POS], inp[IN_POS + 1], inp[IN_POS + 2])
+    vel = (inp[IN_VEL], inp[IN_VEL + 1], inp[IN_VEL + 2])
+    euler = (inp[IN_EULER], inp[IN_EULER + 1], inp[IN_EULER + 2])
+    w_b = (inp[IN_OMEGA], inp[IN_OMEGA + 1], inp[IN_OMEGA + 2])
+    ref_pos = (inp[IN_REF_POS], inp[IN_REF_POS + 1], inp[IN_REF_POS + 2])
+    ref_vel = (inp[IN_REF_VEL], inp[IN_REF_VEL + 1], inp[IN_REF_VEL + 2])
+    ref_yaw, ref_yaw_rate, dt = inp[IN_REF_YAW], inp[IN_REF_YAW_RATE], inp[IN_DT]
+    v3a, v3b = np.empty(3), np.empty(3)
+    if cp[CP_SHAPE_T] > 0.0:  # the prescribed-time reference (§4.2)
+        ref_pos, ref_vel = _shaped(cp, cs, pos, ref_pos, ref_vel, dt)
+    tr = angle_trig(euler[0], euler[1])
+    eta_dot = w_inv_mul(tr, w_b)
+    e1_c, v_d, v_d_dot, e2 = _position_step1(cp, cs, pos, vel, ref_pos, ref_vel, dt, v3a, v3b, err)
+    d_hat, d_use = _translational_estimate(cp, cs, pos, vel, dt, v3a, err)
+    thrust_d, eta_c, limited = _position_step2(cp, euler[2], ref_yaw, e1_c, v_d_dot, d_use, e2, err)
+    eta_d, eta_d_dot = _attitude_reference(cp, cs, eta_c, ref_yaw_rate, dt, v3a, v3b)
+    e3, w_d, w_d_dot = _attitude_step3(cp, cs, euler, eta_d, eta_d_dot, dt, v3a, v3b, err)
+    tau_n, cn, tau_hat = _attitude_step4(cp, cs, tr, euler, eta_dot, w_b, e3, w_d, w_d_dot, v3a, err)
+    t_app, tau_app, om_r = _torque_allocation(cp, cs, tr, w_b, thrust_d, tau_n, out, err)
+    # the observers advance with the applied inputs (§7.1, §11 step 7)
+    trans_model, rot_model = _observer_models(cp, inp, tr, euler[2], w_b, cn, t_app, tau_app, om_r)
+    _obs_update(cp, cs, CP_OBS_T, CS_OBS_T, pos, vel, trans_model, dt, err)
+    _obs_update(cp, cs, CP_OBS_R, CS_OBS_R, euler, eta_dot, rot_model, dt, err)
+    _put_outputs(cp, cs, out, w_mul(tr, w_d), thrust_d, eta_c, eta_d, eta_d_dot, v_d, d_hat, tau_hat, trans_model,
+                 rot_model, limited)
 
 
 # the outputs whose finiteness makes a command valid: rotors, thrust, torque, rate setpoint (in the
