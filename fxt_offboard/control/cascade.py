@@ -299,7 +299,7 @@ def _attitude_step4(cp, cs, tr, euler, eta_dot, w_b, e3, w_d, w_d_dot, v3a, err)
 @jitable
 def _torque_allocation(cp, cs, tr, w_b, thrust_d, tau_n, out, err):
     """Normalized -> physical torque (docs/design.md §6.4),
-    ``tau_b = J0 ⊙ (W(eta) tau_n) + Jr Om_r,prev (w_b × e3)`` (the gyroscopic term with ``CP_GYRO``),
+    ``tau_b = J0 ⊙ (W(eta) tau_n) + Jr Om_r,prev (w_b x e3)`` (the gyroscopic term with ``CP_GYRO``),
     then the allocation with yaw-first desaturation (§8, §11 step 6): the rotor speeds and what
     they apply into ``out``, their signed sum ``Om_r`` kept for the next tick's gyroscopic term.
     Returns ``(T_app, tau_app, Om_r)``."""
@@ -328,7 +328,7 @@ def _torque_allocation(cp, cs, tr, w_b, thrust_d, tau_n, out, err):
 def _observer_models(cp, inp, tr, psi, w_b, cn, t_app, tau_app, om_r):
     """The model accelerations the observers advance with (docs/design.md §6.4, §7.1): of the
     applied thrust and torque, or, with ``CP_MEAS_ROTOR`` and measured speeds, of the wrench the
-    rotors actually turn at. ``(T/m) R(eta) e3 - g e3`` and ``W^-1 (J0^-1 ⊙ (tau - Jr Om_r (w_b × e3)))
+    rotors actually turn at. ``(T/m) R(eta) e3 - g e3`` and ``W^-1 (J0^-1 ⊙ (tau - Jr Om_r (w_b x e3)))
     - Cn``; returns ``(translational, rotational)``."""
     m, g = cp[CP_MASS], cp[CP_GRAVITY]
     t_obs, q_obs, om_r_obs = t_app, tau_app, om_r
