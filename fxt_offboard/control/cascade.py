@@ -267,7 +267,7 @@ def _attitude_reference(cp, cs, eta_c, ref_yaw_rate, dt, v3a, v3b):
 
 @jitable
 def _attitude_step3(cp, cs, euler, eta_d, eta_d_dot, dt, v3a, v3b, err):
-    """Attitude loop, step 3 (docs/design.md §6.1, §6.2): ``e3 = eta - eta_d`` (3.42, yaw wrapped),
+    """Attitude loop, step 3 (docs/design.md §6.1, §6.2): ``e3 = eta - eta_d`` (3.42) (yaw wrapped),
     ``w* = eta_d_dot - K3 sig(e3) - B3 sig(e3)`` (3.47) and the FxT command filter (3.49) ->
     ``(w_d[k], w_d_dot[k])``. Returns ``(e3, w_d, w_d_dot)``."""
     e3 = (euler[0] - eta_d[0], euler[1] - eta_d[1], wrap_pi(euler[2] - eta_d[2]))

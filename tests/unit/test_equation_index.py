@@ -21,12 +21,6 @@ PACKAGES = ("fxt_offboard", "sitl")
 #: how many numbered equations each chapter of the paper has: (2.1)-(2.15), (3.1)-(3.79), (4.1)
 PAPER_EQUATIONS = {2: 15, 3: 79, 4: 1}
 
-#: (function, equation) rows whose function cites the equation in a comment on the step, or not at
-#: all, instead of in its docstring: expected failures of the docstring check (strict, so a row
-#: that starts to pass must leave this list)
-DOCSTRING_PENDING = frozenset(
-    ("fxt_offboard.control.cascade._tick", eq) for eq in ("3.1", "3.3", "3.5", "3.26", "3.42", "3.47", "3.50", "3.60"))
-
 _HEADING = re.compile(r"^## \d+\. Equation index\s*$")
 _EQ_CELL = re.compile(r"\((\d)\.(\d+)\)")
 _PATHS_CELL = re.compile(r"`[A-Za-z_][\w.]*`(?:, `[A-Za-z_][\w.]*`)*")
@@ -148,16 +142,8 @@ def docstrings(obj) -> str:
     return "\n".join(docs)
 
 
-def _pairs(pending: bool) -> list:
-    params = []
-    for row in ROWS:
-        for path in row.paths:
-            marks = ()
-            if pending and (path, row.eq) in DOCSTRING_PENDING:
-                marks = pytest.mark.xfail(strict=True, reason=f"{path}'s docstring cites none of its equations "
-                                                          "(its steps cite most in comments)")
-            params.append(pytest.param(row.eq, path, marks=marks, id=f"({row.eq})-{path}"))
-    return params
+def _pairs() -> list:
+    return [pytest.param(row.eq, path, id=f"({row.eq})-{path}") for row in ROWS for path in row.paths]
 
 
 def _key(eq: str) -> tuple[int, int]:
@@ -180,7 +166,7 @@ def test_the_index_lists_every_numbered_equation_of_the_paper_once_in_order():
     assert got == expected, "equation index: the rows are not in the paper's order"
 
 
-@pytest.mark.parametrize(("eq", "path"), _pairs(pending=False))
+@pytest.mark.parametrize(("eq", "path"), _pairs())
 def test_every_indexed_path_names_a_real_function_or_class(eq, path):
     try:
         obj = resolve(path)
@@ -191,7 +177,7 @@ def test_every_indexed_path_names_a_real_function_or_class(eq, path):
         f"({eq}): the index names {path}, which is a {type(obj).__name__}, not a function or class")
 
 
-@pytest.mark.parametrize(("eq", "path"), _pairs(pending=True))
+@pytest.mark.parametrize(("eq", "path"), _pairs())
 def test_every_indexed_function_cites_its_equation_in_its_docstring(eq, path):
     try:
         obj = resolve(path)
@@ -200,12 +186,6 @@ def test_every_indexed_function_cites_its_equation_in_its_docstring(eq, path):
     found = cited(docstrings(obj))
     assert eq in found, (f"({eq}): the index says {path} implements ({eq}), but its docstring does not cite it "
                          f"(it cites {', '.join(f'({e})' for e in sorted(found, key=_key)) or 'no equation'})")
-
-
-def test_the_known_docstring_exceptions_are_rows_of_the_index():
-    rows = {(p, r.eq) for r in ROWS for p in r.paths}
-    stale = sorted(DOCSTRING_PENDING - rows)
-    assert not stale, f"DOCSTRING_PENDING lists pairs that are no row of the index any more, remove them: {stale}"
 
 
 def test_every_row_without_an_implementation_says_why():
