@@ -4,7 +4,6 @@ marked."""
 from __future__ import annotations
 
 import logging
-import math
 import os
 from pathlib import Path
 from typing import Any
@@ -16,16 +15,16 @@ from matplotlib.figure import Figure
 
 from fxt_offboard.analysis.plots_common import envelope
 from fxt_offboard.analysis.replay import log_start_us, mode_timeline, source_key, source_label
+from fxt_offboard.base.earth import MapProjection
 from fxt_offboard.mavlink.tlog import TlogContents
 
-__all__ = ["write_generic_plots", "local_from_global", "EARTH_RADIUS_M", "ModeMarks", "new_figure", "save_figure",
+__all__ = ["write_generic_plots", "local_from_global", "ModeMarks", "new_figure", "save_figure",
            "draw_line"]
 
 log = logging.getLogger(__name__)
 
 DPI = 110
 LINE_WIDTH = 0.9
-EARTH_RADIUS_M = 6_378_137.0  # WGS-84 equatorial radius, for the local tangent-plane approximation
 
 
 def _by_source(contents: TlogContents, msg_type: str) -> list[tuple[str, dict[str, np.ndarray]]]:
@@ -126,14 +125,15 @@ def _suffix(label: str, many: bool) -> str:
 
 
 def local_from_global(lat_e7: np.ndarray, lon_e7: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """GLOBAL_POSITION_INT lat/lon [deg * 1e7] -> (north, east) [m] around the first fix
-    (local tangent plane, spherical Earth of radius :data:`EARTH_RADIUS_M`; fine over kilometres)."""
-    lat = np.radians(np.asarray(lat_e7, dtype=np.float64) * 1e-7)
-    lon = np.radians(np.asarray(lon_e7, dtype=np.float64) * 1e-7)
+    """GLOBAL_POSITION_INT lat/lon [deg * 1e7] -> (north, east) [m] from the first fix, with PX4's
+    projection (:class:`fxt_offboard.base.earth.MapProjection`), the one the SITL and PX4 stream
+    their positions with."""
+    lat = np.asarray(lat_e7, dtype=np.float64) * 1e-7
+    lon = np.asarray(lon_e7, dtype=np.float64) * 1e-7
     if len(lat) == 0:
         return lat, lon
-    dlon = (lon - lon[0] + np.pi) % (2 * np.pi) - np.pi  # across the antimeridian too
-    return (lat - lat[0]) * EARTH_RADIUS_M, dlon * EARTH_RADIUS_M * math.cos(lat[0])
+    north, east = MapProjection(float(lat[0]), float(lon[0])).project(lat, lon)
+    return np.asarray(north, dtype=np.float64), np.asarray(east, dtype=np.float64)
 
 
 def _plot_position(contents: TlogContents, t0: int, marks: ModeMarks, out: Path) -> Path | None:
@@ -159,7 +159,7 @@ def _plot_position(contents: TlogContents, t0: int, marks: ModeMarks, out: Path)
             fixes.append((label, {k: v[ok] for k, v in a.items()}))
     if not fixes:
         return None
-    fig, axs = new_figure("Position, north-east-up around the first fix (GLOBAL_POSITION_INT, local tangent plane)", 3)
+    fig, axs = new_figure("Position, north-east-up from the first fix (GLOBAL_POSITION_INT, PX4's projection)", 3)
     many = len(fixes) > 1
     for label, a in fixes:
         t = _t(a, t0)

@@ -1,6 +1,7 @@
 """Log tools PX4 users run on our logs: pymavlink's ``mavsummarize.py`` and ``mavflighttime.py`` on a
 tlog of ``fxt fly`` (distance and time in air from GPS_RAW_INT), pyulog's ``ulog_info`` and
-``ulog2csv`` on the SITL's flight log of the same flight. The flight: a 20 m dash along x and back,
+``ulog2csv`` on the SITL's flight log of the same flight; and ``fxt replay``'s own track from
+GLOBAL_POSITION_INT against the autopilot's LOCAL_POSITION_NED. The flight: a 20 m dash along x and back,
 fast enough (over 3 m/s) for mavflighttime's in-air rule. Skipped where a tool is not installed."""
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from fxt_offboard.analysis.replay_plots import local_from_global
 from fxt_offboard.mavlink.tlog import read_tlog
 from px4_rigs import ROOT
 
@@ -130,3 +132,23 @@ def test_pyulog_reads_the_sitls_flight_log(dash, tmp_path):
     assert max(y) == pytest.approx(float(a["y"].max()), abs=0.2) and max(y) > 15.0
     assert max(abs(v) for v in x) < 0.5
     assert all(math.isfinite(float(r["z"])) for r in rows)
+
+
+def test_the_replayed_global_track_lands_on_the_sitls_local_position(dash):
+    # Given the dash's GLOBAL_POSITION_INT (5 Hz) and LOCAL_POSITION_NED (30 Hz) from the autopilot
+    tlog, _ = dash
+    c = read_tlog(tlog)
+    g = c.arrays("GLOBAL_POSITION_INT", sysid=1, compid=1)
+    lp = c.arrays("LOCAL_POSITION_NED", sysid=1, compid=1)
+    t, ig, il = np.intersect1d(g["time_boot_ms"], lp["time_boot_ms"], return_indices=True)
+    assert len(t) > 50 and t[0] == g["time_boot_ms"][0]  # every fix has its local position
+    # When the replay turns the fixes into metres from the first fix
+    north, east = local_from_global(g["lat"], g["lon"])
+    # Then they are where the local position says, to the fixes' resolution (1e-7 deg, truncated:
+    # 1.1 cm north, 0.75 cm east here): the same Earth model both ways (WGS-84's radius would put
+    # the far end of the dash 3.5 cm off)
+    x = lp["x"][il].astype(np.float64) - float(lp["x"][il[0]])
+    y = lp["y"][il].astype(np.float64) - float(lp["y"][il[0]])
+    assert float(np.max(y)) > 20.0
+    assert np.max(np.abs(north[ig] - x)) < 0.0112 + 1e-3
+    assert np.max(np.abs(east[ig] - y)) < 0.0076 + 1e-3

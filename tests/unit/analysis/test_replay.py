@@ -412,10 +412,13 @@ def test_local_from_global() -> None:
     lon = np.array([85_000_000, 85_000_000, 85_001_000])
     # When converted to local metres
     north, east = replay_plots.local_from_global(lat, lon)
-    # Then they are ~11.1 m north and ~7.5 m east of the first fix
+    # Then they are ~11.12 m north and ~7.53 m east of the first fix, on PX4's sphere of 6371 km
+    # (WGS-84's equatorial radius would give 11.13 m)
     assert north[0] == east[0] == 0.0
-    assert north[1] == pytest.approx(11.13, abs=0.01) and east[1] == pytest.approx(0.0)
-    assert east[2] == pytest.approx(11.13 * math.cos(math.radians(47.4)), abs=0.01)
+    assert north[1] == pytest.approx(11.1195, abs=1e-4) and east[1] == pytest.approx(0.0)
+    assert east[2] == pytest.approx(11.1195 * math.cos(math.radians(47.4)), abs=1e-4)
+    # and no fix gives no track
+    assert [len(a) for a in replay_plots.local_from_global(np.array([]), np.array([]))] == [0, 0]
 
 
 # ------------------------------------------------------------------------------ damaged files
