@@ -13,6 +13,7 @@ from pyulog import ULog
 
 from fxt_offboard.analysis.replay_plots import ModeMarks, draw_line, new_figure, save_figure
 from fxt_offboard.analysis.replay_ulog import mode_events
+from fxt_offboard.base.rotations import euler_zyx_from_quat_array
 
 __all__ = ["write_ulog_plots"]
 
@@ -31,11 +32,9 @@ def _time(d: dict[str, np.ndarray], t0: int) -> np.ndarray:
 
 
 def euler_deg_from_q(d: dict[str, np.ndarray], prefix: str) -> np.ndarray:
-    """ZYX roll, pitch, yaw [deg] of quaternions ``prefix[0..3]`` (w, x, y, z), yaw unwrapped."""
-    w, x, y, z = (d[f"{prefix}[{i}]"].astype(np.float64) for i in range(4))
-    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
-    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
-    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    """ZYX roll, pitch, yaw [deg] (3, N) of quaternions ``prefix[0..3]`` (w, x, y, z), yaw unwrapped."""
+    q = np.stack([d[f"{prefix}[{i}]"].astype(np.float64) for i in range(4)], axis=1)
+    roll, pitch, yaw = euler_zyx_from_quat_array(q).T
     ok = np.isfinite(yaw)
     if ok.any():
         yaw[ok] = np.unwrap(yaw[ok])

@@ -30,6 +30,7 @@ __all__ = [
     "quat_canonical",
     "quat_from_euler_zyx",
     "euler_zyx_from_quat",
+    "euler_zyx_from_quat_array",
     "matrix_from_quat",
     "quat_from_matrix",
     "quat_from_two_vectors",
@@ -108,17 +109,29 @@ def quat_from_euler_zyx(roll: float, pitch: float, yaw: float) -> Q:
 
 
 @jitable
+def _zyx_terms(w, x, y, z):
+    """The rotation-matrix entries ZYX Euler angles come from, ``(R32, R33, R31, R21, R11)`` of a
+    unit quaternion: arithmetic only, so floats and numpy arrays alike."""
+    return (2 * (y * z + w * x), 1 - 2 * (x * x + y * y), 2 * (x * z - w * y), 2 * (x * y + w * z),
+            1 - 2 * (y * y + z * z))
+
+
+@jitable
 def euler_zyx_from_quat(q_wxyz: Sequence[float]) -> V3:
     """Unit quaternion w, x, y, z -> ZYX Euler (roll, pitch, yaw) [rad]:
     ``roll = atan2(R32, R33)``, ``pitch = -asin(R31)``, ``yaw = atan2(R21, R11)``."""
     w, x, y, z = q_wxyz
-    r31 = 2 * (x * z - w * y)
+    r32, r33, r31, r21, r11 = _zyx_terms(w, x, y, z)
     r31 = -1.0 if r31 < -1.0 else (1.0 if r31 > 1.0 else r31)
-    return (
-        math.atan2(2 * (y * z + w * x), 1 - 2 * (x * x + y * y)),
-        -math.asin(r31),
-        math.atan2(2 * (x * y + w * z), 1 - 2 * (y * y + z * z)),
-    )
+    return (math.atan2(r32, r33), -math.asin(r31), math.atan2(r21, r11))
+
+
+def euler_zyx_from_quat_array(q_wxyz: np.ndarray) -> np.ndarray:
+    """:func:`euler_zyx_from_quat` row by row: quaternions (N, 4) w, x, y, z -> (N, 3) roll, pitch,
+    yaw [rad] (a non-finite quaternion gives non-finite angles)."""
+    q = np.asarray(q_wxyz, dtype=np.float64)
+    r32, r33, r31, r21, r11 = _zyx_terms(q[:, 0], q[:, 1], q[:, 2], q[:, 3])
+    return np.stack([np.arctan2(r32, r33), -np.arcsin(np.clip(r31, -1.0, 1.0)), np.arctan2(r21, r11)], axis=1)
 
 
 @jitable
