@@ -7,16 +7,14 @@ The budget is the number of finished trials (complete or pruned) in the study: a
 flies only the rest. A trial with a run that diverged or could not be flown is pruned at once (its
 other batches cancelled) with the objective of its runs so far as its value, so the sampler still
 learns from it. The first trial of a new study is the training profile's own gains, when the
-search space can express them.
+search space can express them. Trials left running by a killed process are failed by Optuna's
+heartbeat (:mod:`fxt_offboard.tuning.heartbeat`, grace period 3 s).
 """
 
 from __future__ import annotations
 
-import datetime
 import hashlib
 import logging
-import os
-import socket
 import time
 import warnings
 from collections.abc import Callable
@@ -33,6 +31,7 @@ from fxt_offboard.base.config import ConfigError
 from fxt_offboard.campaign.spec import Campaign
 from fxt_offboard.control.gains import Profile, load_profile, profile_path
 from fxt_offboard.mission.loader import missions_dir
+from fxt_offboard.tuning.heartbeat import Heartbeat, fail_stale, heartbeat_storage
 from fxt_offboard.tuning.objective import FAILURE_COST, SAT_WEIGHT, objective, run_failed, submit_specs, training_specs
 from fxt_offboard.tuning.schema import SearchSpace
 
@@ -107,9 +106,9 @@ def _sampler(cfg: TuneConfig, n_existing: int) -> optuna.samplers.BaseSampler:
 
 
 def _storage(url: str) -> optuna.storages.RDBStorage:
-    """The study database; a malformed, unsupported or unreachable URL is a ConfigError."""
+    """The study database, its heartbeat on; a malformed, unsupported or unreachable URL is a ConfigError."""
     try:
-        return optuna.storages.RDBStorage(url)
+        return heartbeat_storage(url)
     except ArgumentError as exc:
         raise ConfigError("", "storage", "a SQLAlchemy database URL (sqlite:///tune.db, postgresql://host/db)",
                           f"{url} ({_first_line(exc)})") from None
@@ -150,32 +149,6 @@ def finished_trials(study: optuna.Study) -> int:
     return len(study.get_trials(deepcopy=False, states=_DONE))
 
 
-def _fail_stale(study: optuna.Study) -> None:
-    """Fail the running trials that a process of this host left when it was killed."""
-    host = socket.gethostname()
-    now = datetime.datetime.now()
-    for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
-        pid = t.user_attrs.get("pid")
-        # a trial is labelled with its owner right after it is asked: one still unlabelled a second
-        # later was asked by a process killed in between
-        unlabelled = pid is None and t.datetime_start is not None and (now - t.datetime_start).total_seconds() > 1.0
-        if unlabelled or (t.user_attrs.get("host") == host and isinstance(pid, int) and not _alive(pid)):
-            log.info("trial %d was left running by process %d: marked failed", t.number, pid)
-            study.tell(t.number, state=TrialState.FAIL)
-
-
-def _alive(pid: int) -> bool:
-    if pid == os.getpid():
-        return False  # (an earlier study of this process that was interrupted)
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
 def open_study(cfg: TuneConfig, base: Profile) -> optuna.Study:
     """Create or load the study (load: check it tunes the same controller on the same campaign)."""
     if cfg.sampler not in SAMPLERS:
@@ -198,15 +171,14 @@ def open_study(cfg: TuneConfig, base: Profile) -> optuna.Study:
         study.set_user_attr("base_profile", cfg.base_profile)
         if x0 is not None:
             study.enqueue_trial(x0, user_attrs={"origin": f"the gains of {cfg.base_profile}"})
-    _fail_stale(study)
+    fail_stale(study)
     return study
 
 
 def _launch(cfg: TuneConfig, study: optuna.Study, base: Profile, client: Client, ac: as_completed,
-            owner: dict, pending: dict) -> None:
-    trial = study.ask()
-    trial.set_user_attr("host", socket.gethostname())
-    trial.set_user_attr("pid", os.getpid())
+            owner: dict, pending: dict, hb: Heartbeat) -> None:
+    fail_stale(study)  # as Optuna's own loop does before each trial
+    trial = hb.ask()
     params = {}
     for g in cfg.space.gains:
         for name, _ in g.params():
@@ -220,17 +192,24 @@ def _launch(cfg: TuneConfig, study: optuna.Study, base: Profile, client: Client,
 
 
 def _finish(study: optuna.Study, p: _Pending, pruned: bool) -> tuple[str, float]:
+    """Tell the trial; "failed" if another process failed it as stale meanwhile (its beats stopped
+    for the grace period), its result then dropped."""
     obj = objective(p.rows)
-    for k, v in (("rmse", obj.rmse), ("saturation", obj.saturation), ("failures", obj.failures),
-                 ("runs", obj.runs)):
-        p.trial.set_user_attr(k, v)
     if pruned:
         for f in p.futures:
             f.cancel()
-        p.trial.report(obj.value, 0)
-        study.tell(p.trial, state=TrialState.PRUNED)
-        return "pruned", obj.value
-    study.tell(p.trial, obj.value)
+    try:
+        for k, v in (("rmse", obj.rmse), ("saturation", obj.saturation), ("failures", obj.failures),
+                     ("runs", obj.runs)):
+            p.trial.set_user_attr(k, v)
+        if pruned:
+            p.trial.report(obj.value, 0)
+            study.tell(p.trial, state=TrialState.PRUNED)
+            return "pruned", obj.value
+        study.tell(p.trial, obj.value)
+    except optuna.exceptions.UpdateFinishedTrialError:
+        log.warning("trial %d was failed as stale while it flew: its result is dropped", p.trial.number)
+        return "failed", obj.value
     return "complete", obj.value
 
 
@@ -250,32 +229,38 @@ def run_study(cfg: TuneConfig, client: Client, study: optuna.Study | None = None
     n_flight = cfg.in_flight or (sum(client.nthreads().values()) + 1)
     ac, owner, pending = as_completed(), {}, {}
     t0, asked, flown = time.perf_counter(), 0, 0
-    try:
-        while asked < todo and len(pending) < n_flight:
-            _launch(cfg, study, base, client, ac, owner, pending)
-            asked += 1
-        for fut in ac:
-            p = pending.get(owner.pop(fut.key, -1))
-            if p is None or fut.cancelled():
-                continue
-            rows = fut.result()
-            p.rows.extend(rows)
-            p.left -= 1
-            bad = any(run_failed(r) for r in rows)
-            if not (bad or p.left == 0):
-                continue
-            del pending[p.trial.number]
-            state, value = _finish(study, p, pruned=bad)
-            flown += 1
-            if progress is not None:
-                progress(TrialReport(p.trial.number, state, value, _best(study), done0 + flown, cfg.trials,
-                                     time.perf_counter() - t0))
-            if asked < todo:
-                _launch(cfg, study, base, client, ac, owner, pending)
+    with Heartbeat(_storage(cfg.storage), study) as hb:
+        try:
+            while asked < todo and len(pending) < n_flight:
+                _launch(cfg, study, base, client, ac, owner, pending, hb)
                 asked += 1
-    finally:
-        for p in pending.values():
-            for f in p.futures:
-                f.cancel()
-            study.tell(p.trial, state=TrialState.FAIL)
+            for fut in ac:
+                p = pending.get(owner.pop(fut.key, -1))
+                if p is None or fut.cancelled():
+                    continue
+                rows = fut.result()
+                p.rows.extend(rows)
+                p.left -= 1
+                bad = any(run_failed(r) for r in rows)
+                if not (bad or p.left == 0):
+                    continue
+                del pending[p.trial.number]
+                state, value = _finish(study, p, pruned=bad)
+                hb.discard(p.trial)
+                if state == "failed":
+                    asked -= 1  # not finished: another trial in its place
+                else:
+                    flown += 1
+                    if progress is not None:
+                        progress(TrialReport(p.trial.number, state, value, _best(study), done0 + flown, cfg.trials,
+                                             time.perf_counter() - t0))
+                if asked < todo:
+                    _launch(cfg, study, base, client, ac, owner, pending, hb)
+                    asked += 1
+        finally:
+            for p in pending.values():
+                for f in p.futures:
+                    f.cancel()
+                study.tell(p.trial, state=TrialState.FAIL, skip_if_finished=True)
+        fail_stale(study)  # a killed process's trials, once the grace period has passed
     return TuneResult(study, finished_trials(study), flown, time.perf_counter() - t0)
