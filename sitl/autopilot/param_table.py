@@ -9,7 +9,7 @@ ids), and those are stored and echoed like PX4 does but change nothing (docs/mav
 
 The defaults of the rate and attitude loops are not written here: they are read from the laws'
 one copy of them (:data:`fxt_offboard.control.rate_control.PX4_RATE_DEFAULTS`,
-:data:`sitl.autopilot.position_control.PX4_ATTITUDE_DEFAULTS`), which the offboard's model of the
+:data:`sitl.autopilot.attitude_control.PX4_ATTITUDE_DEFAULTS`), which the offboard's model of the
 rate loop reads too.
 """
 
@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 
 from fxt_offboard.control.rate_control import PX4_RATE_DEFAULTS as _RATE
-from sitl.autopilot.position_control import PX4_ATTITUDE_DEFAULTS as _ATT
+from sitl.autopilot.attitude_control import PX4_ATTITUDE_DEFAULTS as _ATT
 
 __all__ = ["ParamSpec", "PARAM_SPECS", "READ_ONLY", "OBL_ACT_LAND", "OBL_ACT_HOLD", "OBL_ACT_RTL",
            "airframe_defaults"]

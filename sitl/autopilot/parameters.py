@@ -34,6 +34,7 @@ from fxt_offboard.control.rate_control import (
 from fxt_offboard.mavlink.budget import Rate, SendBudget
 from fxt_offboard.mavlink.link import Framer
 from fxt_offboard.mavlink.px4 import decode_param_value, encode_param_value
+from sitl.autopilot.attitude_control import AttitudeGains
 from sitl.autopilot.param_table import (
     OBL_ACT_HOLD,
     OBL_ACT_LAND,
@@ -42,7 +43,7 @@ from sitl.autopilot.param_table import (
     ParamSpec,
     airframe_defaults,
 )
-from sitl.autopilot.position_control import AttitudeGains, PositionController, PositionGains
+from sitl.autopilot.position_control import PositionController, PositionGains
 
 __all__ = ["ParamSpec", "ParamError", "ParamStore", "PARAM_SPECS", "OBL_ACT_LAND", "OBL_ACT_HOLD", "rate_gains_from",
            "attitude_gains_from", "position_gains_from", "apply_params", "rate_controller_for", "ParamProtocol",

@@ -26,11 +26,12 @@ from fxt_offboard.base.clock import Clock, RealTimePacer, SimClock, WallClock
 from fxt_offboard.control.rate_control import RateController, default_rate_gains, torque_authority
 from fxt_offboard.mavlink.transport import UdpEndpoint, spin_readable, wait_readable
 from fxt_offboard.plant.vehicle_config import VehicleConfig
+from sitl.autopilot.attitude_control import AttitudeController, AttitudeGains
 from sitl.autopilot.autopilot import Autopilot, Link
 from sitl.autopilot.estimator import Estimator
 from sitl.autopilot.log_store import LogStore
 from sitl.autopilot.parameters import ParamStore
-from sitl.autopilot.position_control import AttitudeController, AttitudeGains, PositionController, PositionGains
+from sitl.autopilot.position_control import PositionController, PositionGains
 from sitl.autopilot.vehicle import Vehicle
 
 __all__ = ["SitlServer", "TickStats", "build_vehicle", "serve_udp"]

@@ -20,8 +20,9 @@ from fxt_offboard.base.rotations import euler_zyx_from_quat, quat_from_euler_zyx
 from fxt_offboard.control.allocation import Allocator
 from fxt_offboard.control.rate_control import RateController
 from fxt_offboard.plant.dynamics import QuadrotorPlant
+from sitl.autopilot.attitude_control import AttitudeController
 from sitl.autopilot.estimator import Estimator
-from sitl.autopilot.position_control import AttitudeController, PositionController
+from sitl.autopilot.position_control import PositionController
 
 __all__ = [
     "Vehicle",

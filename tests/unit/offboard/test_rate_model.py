@@ -21,8 +21,9 @@ from fxt_offboard.offboard.flight import FlyOptions, OffboardFlight
 from fxt_offboard.offboard.predictor import DelayPredictor
 from fxt_offboard.offboard.rate_model import PX4_RATE_DEFAULTS, RATE_PARAMS, RateLoopGains, RateLoopModel
 from fxt_offboard.plant.dynamics import QuadrotorPlant
+from sitl.autopilot.attitude_control import AttitudeController, AttitudeGains
 from sitl.autopilot.parameters import ParamStore, rate_controller_for, rate_gains_from
-from sitl.autopilot.position_control import AttitudeController, AttitudeGains, PositionController, PositionGains
+from sitl.autopilot.position_control import PositionController, PositionGains
 from sitl.autopilot.server import SitlServer
 from sitl.autopilot.vehicle import RatesCommand, Vehicle
 

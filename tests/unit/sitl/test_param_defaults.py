@@ -1,5 +1,5 @@
 """PX4's defaults of the rate and attitude loops are written once
-(fxt_offboard.control.rate_control.PX4_RATE_DEFAULTS, sitl.autopilot.position_control.PX4_ATTITUDE_DEFAULTS):
+(fxt_offboard.control.rate_control.PX4_RATE_DEFAULTS, sitl.autopilot.attitude_control.PX4_ATTITUDE_DEFAULTS):
 the SITL's parameter table, the laws' default gains and the offboard's model of the autopilot's rate
 loop must all come out the same, through their own conversions."""
 
@@ -13,9 +13,9 @@ import pytest
 
 from fxt_offboard.control.rate_control import PX4_RATE_DEFAULTS, RateGains, default_rate_gains, rate_gains_from_params
 from fxt_offboard.offboard.rate_model import RATE_PARAMS, RateLoopGains
+from sitl.autopilot.attitude_control import PX4_ATTITUDE_DEFAULTS, AttitudeGains
 from sitl.autopilot.param_table import PARAM_SPECS
 from sitl.autopilot.parameters import ParamStore, attitude_gains_from, rate_gains_from
-from sitl.autopilot.position_control import PX4_ATTITUDE_DEFAULTS, AttitudeGains
 
 _RATE_LOOP = re.compile(r"MC_(ROLL|PITCH|YAW)RATE_(P|I|D|FF|K)|MC_(RR|PR|YR)_INT_LIM|IMU_DGYRO_CUTOFF")
 

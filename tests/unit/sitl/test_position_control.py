@@ -16,17 +16,9 @@ from fxt_offboard.base.rotations import euler_zyx_from_quat, quat_from_euler_zyx
 from fxt_offboard.control.allocation import Allocator
 from fxt_offboard.plant.disturbances import Constant
 from fxt_offboard.plant.dynamics import OMEGA, POS, QUAT, VEL, QuadrotorPlant
+from sitl.autopilot.attitude_control import AttitudeController, AttitudeGains, attitude_from_thrust_yaw, tilt_angle
 from sitl.autopilot.parameters import rate_controller_for
-from sitl.autopilot.position_control import (
-    AttitudeController,
-    AttitudeGains,
-    PositionController,
-    PositionGains,
-    attitude_from_thrust_yaw,
-    land_setpoint,
-    takeoff_setpoint,
-    tilt_angle,
-)
+from sitl.autopilot.position_control import PositionController, PositionGains, land_setpoint, takeoff_setpoint
 
 AF = load_airframe("paper_quad")
 MG = AF.mass * AF.gravity
