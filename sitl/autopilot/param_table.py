@@ -9,7 +9,8 @@ ids), and those are stored and echoed like PX4 does but change nothing (docs/mav
 
 The defaults of the rate and attitude loops are not written here: they are read from the laws'
 one copy of them (:data:`fxt_offboard.control.rate_control.PX4_RATE_DEFAULTS`,
-:data:`sitl.autopilot.attitude_control.PX4_ATTITUDE_DEFAULTS`), which the offboard's model of the
+:data:`sitl.autopilot.attitude_control.PX4_ATTITUDE_DEFAULTS`,
+:data:`sitl.autopilot.position_control.PX4_POSITION_DEFAULTS`), which the offboard's model of the
 rate loop reads too.
 """
 
@@ -20,6 +21,7 @@ from dataclasses import dataclass
 
 from fxt_offboard.control.rate_control import PX4_RATE_DEFAULTS as _RATE
 from sitl.autopilot.attitude_control import PX4_ATTITUDE_DEFAULTS as _ATT
+from sitl.autopilot.position_control import PX4_POSITION_DEFAULTS as _POS
 
 __all__ = ["ParamSpec", "PARAM_SPECS", "READ_ONLY", "OBL_ACT_LAND", "OBL_ACT_HOLD", "OBL_ACT_RTL",
            "airframe_defaults"]
@@ -98,21 +100,21 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _f("MPC_THR_MAX", 1.0, 0.0, 1.0, "highest collective thrust (normalized)"),
     _f("MPC_XY_VEL_MAX", 12.0, 0.0, 20.0, "horizontal speed limit [m/s]"),
     _f("MPC_XY_CRUISE", 5.0, 3.0, 20.0, "horizontal speed in mission and goto [m/s]"),
-    _f("MPC_Z_VEL_MAX_UP", 3.0, 0.5, 8.0, "climb speed limit [m/s]"),
+    _f("MPC_Z_VEL_MAX_UP", _POS["MPC_Z_VEL_MAX_UP"], 0.5, 8.0, "climb speed limit [m/s]"),
     _f("MPC_Z_VEL_MAX_DN", 1.5, 0.5, 4.0, "descent speed limit [m/s]"),
-    _f("MPC_TILTMAX_AIR", 45.0, 20.0, 89.0, "tilt limit in the air [deg]"),
+    _f("MPC_TILTMAX_AIR", _POS["MPC_TILTMAX_AIR"], 20.0, 89.0, "tilt limit in the air [deg]"),
     _f("MPC_LAND_SPEED", 0.7, 0.1, 3.0, "landing speed below MPC_LAND_ALT2 [m/s]"),
     _f("MPC_LAND_ALT1", 10.0, 0.0, 122.0, "landing: slow down below this altitude [m]"),
     _f("MPC_LAND_ALT2", 5.0, 0.0, 122.0, "landing: MPC_LAND_SPEED below this altitude [m]"),
     _f("MPC_TKO_SPEED", 1.5, 1.0, 5.0, "takeoff climb speed [m/s]"),
-    _f("MPC_XY_P", 0.95, 0.0, 2.0, "horizontal position P [1/s]"),
-    _f("MPC_Z_P", 1.0, 0.1, 1.5, "vertical position P [1/s]"),
-    _f("MPC_XY_VEL_P_ACC", 1.8, 1.2, 5.0, "horizontal velocity P [m/s^2 per m/s]"),
-    _f("MPC_XY_VEL_I_ACC", 0.4, 0.0, 60.0, "horizontal velocity I [m/s^2 per m]"),
-    _f("MPC_XY_VEL_D_ACC", 0.2, 0.1, 2.0, "horizontal velocity D [m/s^2 per m/s^2]"),
-    _f("MPC_Z_VEL_P_ACC", 4.0, 2.0, 15.0, "vertical velocity P [m/s^2 per m/s]"),
-    _f("MPC_Z_VEL_I_ACC", 2.0, 0.2, 3.0, "vertical velocity I [m/s^2 per m]"),
-    _f("MPC_Z_VEL_D_ACC", 0.0, 0.0, 2.0, "vertical velocity D [m/s^2 per m/s^2]"),
+    _f("MPC_XY_P", _POS["MPC_XY_P"], 0.0, 2.0, "horizontal position P [1/s]"),
+    _f("MPC_Z_P", _POS["MPC_Z_P"], 0.1, 1.5, "vertical position P [1/s]"),
+    _f("MPC_XY_VEL_P_ACC", _POS["MPC_XY_VEL_P_ACC"], 1.2, 5.0, "horizontal velocity P [m/s^2 per m/s]"),
+    _f("MPC_XY_VEL_I_ACC", _POS["MPC_XY_VEL_I_ACC"], 0.0, 60.0, "horizontal velocity I [m/s^2 per m]"),
+    _f("MPC_XY_VEL_D_ACC", _POS["MPC_XY_VEL_D_ACC"], 0.1, 2.0, "horizontal velocity D [m/s^2 per m/s^2]"),
+    _f("MPC_Z_VEL_P_ACC", _POS["MPC_Z_VEL_P_ACC"], 2.0, 15.0, "vertical velocity P [m/s^2 per m/s]"),
+    _f("MPC_Z_VEL_I_ACC", _POS["MPC_Z_VEL_I_ACC"], 0.2, 3.0, "vertical velocity I [m/s^2 per m]"),
+    _f("MPC_Z_VEL_D_ACC", _POS["MPC_Z_VEL_D_ACC"], 0.0, 2.0, "vertical velocity D [m/s^2 per m/s^2]"),
     _f("MPC_YAWRAUTO_MAX", 45.0, 5.0, 360.0, "yaw rate limit in the auto modes [deg/s]"),
     # multicopter attitude and rate control
     _f("MC_ROLL_P", _ATT["MC_ROLL_P"], 0.0, 12.0, "roll attitude P [1/s]"),

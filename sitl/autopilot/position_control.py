@@ -29,15 +29,16 @@ No time, I/O or MAVLink here: the caller owns the clock and passes ``dt``.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from types import MappingProxyType
 
 from fxt_offboard.base.config import check_fields, field
 from fxt_offboard.base.rotations import quat_normalize, yaw_from_quat
 from sitl.autopilot.attitude_control import AttitudeController, AttitudeGains, attitude_from_thrust_yaw
 from sitl.autopilot.attitude_control import clamp as _clamp
 
-__all__ = ["PositionGains", "PositionController", "land_setpoint", "takeoff_setpoint"]
+__all__ = ["PX4_POSITION_DEFAULTS", "PositionGains", "PositionController", "land_setpoint", "takeoff_setpoint"]
 
 V2 = tuple[float, float]
 V3 = tuple[float, float, float]
@@ -47,6 +48,19 @@ NAN = float("nan")
 
 
 # ------------------------------------------------------------------------------------------ gains
+PX4_POSITION_DEFAULTS: Mapping[str, float] = MappingProxyType({
+    # PX4 v1.14 src/modules/mc_pos_control/multicopter_position_control_params.c (acceleration form)
+    "MPC_XY_P": 0.95, "MPC_Z_P": 1.0, "MPC_XY_VEL_P_ACC": 1.8, "MPC_Z_VEL_P_ACC": 4.0,
+    "MPC_XY_VEL_I_ACC": 0.4, "MPC_Z_VEL_I_ACC": 2.0, "MPC_XY_VEL_D_ACC": 0.2, "MPC_Z_VEL_D_ACC": 0.0,
+    "MPC_Z_VEL_MAX_UP": 3.0, "MPC_TILTMAX_AIR": 45.0,  # m/s, deg
+})
+"""PX4's defaults of the position loop's gains and of the limits that :class:`PositionGains` takes
+as PX4 has them, the one copy: the SITL's parameter table (:mod:`sitl.autopilot.param_table`)
+reads its defaults from it. (The horizontal speed and descent limits and the thrust range are the
+airframe's: the table sets them per airframe.)"""
+_POS = PX4_POSITION_DEFAULTS
+
+
 @dataclass(frozen=True)
 class PositionGains:
     """PX4 ``MPC_*`` position/velocity gains in acceleration form, ``(xy, z)`` pairs, and limits.
@@ -55,15 +69,19 @@ class PositionGains:
     ``MPC_THR_HOVER`` times the airframe's largest thrust), ``m g`` when not given.
     """
 
-    pos_p: V2 = field((0.95, 1.0), unit="1/s", doc="MPC_XY_P, MPC_Z_P", length=2, min=0.0, max=100.0)
-    vel_p: V2 = field((1.8, 4.0), unit="1/s", doc="MPC_XY_VEL_P_ACC, MPC_Z_VEL_P_ACC", length=2, min=0.0, max=100.0)
-    vel_i: V2 = field((0.4, 2.0), unit="1/s^2", doc="MPC_XY_VEL_I_ACC, MPC_Z_VEL_I_ACC", length=2, min=0.0, max=100.0)
-    vel_d: V2 = field((0.2, 0.0), unit="-", doc="MPC_XY_VEL_D_ACC, MPC_Z_VEL_D_ACC (on measured acceleration)",
-                      length=2, min=0.0, max=10.0)
+    pos_p: V2 = field((_POS["MPC_XY_P"], _POS["MPC_Z_P"]), unit="1/s", doc="MPC_XY_P, MPC_Z_P", length=2,
+                      min=0.0, max=100.0)
+    vel_p: V2 = field((_POS["MPC_XY_VEL_P_ACC"], _POS["MPC_Z_VEL_P_ACC"]), unit="1/s",
+                      doc="MPC_XY_VEL_P_ACC, MPC_Z_VEL_P_ACC", length=2, min=0.0, max=100.0)
+    vel_i: V2 = field((_POS["MPC_XY_VEL_I_ACC"], _POS["MPC_Z_VEL_I_ACC"]), unit="1/s^2",
+                      doc="MPC_XY_VEL_I_ACC, MPC_Z_VEL_I_ACC", length=2, min=0.0, max=100.0)
+    vel_d: V2 = field((_POS["MPC_XY_VEL_D_ACC"], _POS["MPC_Z_VEL_D_ACC"]), unit="-",
+                      doc="MPC_XY_VEL_D_ACC, MPC_Z_VEL_D_ACC (on measured acceleration)", length=2, min=0.0, max=10.0)
     vel_max_xy: float = field(5.0, unit="m/s", doc="MPC_XY_VEL_MAX", gt=0.0, max=100.0)
-    vel_max_up: float = field(3.0, unit="m/s", doc="MPC_Z_VEL_MAX_UP", gt=0.0, max=100.0)
+    vel_max_up: float = field(_POS["MPC_Z_VEL_MAX_UP"], unit="m/s", doc="MPC_Z_VEL_MAX_UP", gt=0.0, max=100.0)
     vel_max_down: float = field(1.0, unit="m/s", doc="MPC_Z_VEL_MAX_DN", gt=0.0, max=100.0)
-    tilt_max: float = field(math.radians(45.0), unit="rad", doc="MPC_TILTMAX_AIR", gt=0.0, lt=math.pi / 2)
+    tilt_max: float = field(math.radians(_POS["MPC_TILTMAX_AIR"]), unit="rad", doc="MPC_TILTMAX_AIR", gt=0.0,
+                            lt=math.pi / 2)
     thrust_min: float = field(0.5, unit="N", doc="lowest collective thrust (MPC_THR_MIN)", min=0.0, max=1e4)
     thrust_max: float | None = field(None, unit="N", doc="highest collective thrust; None = the airframe's",
                                      gt=0.0, max=1e4)

@@ -15,7 +15,8 @@ from fxt_offboard.control.rate_control import PX4_RATE_DEFAULTS, RateGains, defa
 from fxt_offboard.offboard.rate_model import RATE_PARAMS, RateLoopGains
 from sitl.autopilot.attitude_control import PX4_ATTITUDE_DEFAULTS, AttitudeGains
 from sitl.autopilot.param_table import PARAM_SPECS
-from sitl.autopilot.parameters import ParamStore, attitude_gains_from, rate_gains_from
+from sitl.autopilot.parameters import ParamStore, attitude_gains_from, position_gains_from, rate_gains_from
+from sitl.autopilot.position_control import PX4_POSITION_DEFAULTS, PositionGains
 
 _RATE_LOOP = re.compile(r"MC_(ROLL|PITCH|YAW)RATE_(P|I|D|FF|K)|MC_(RR|PR|YR)_INT_LIM|IMU_DGYRO_CUTOFF")
 
@@ -23,7 +24,7 @@ _RATE_LOOP = re.compile(r"MC_(ROLL|PITCH|YAW)RATE_(P|I|D|FF|K)|MC_(RR|PR|YR)_INT
 def test_the_sitl_table_holds_every_rate_loop_parameter_with_the_laws_default():
     table = {s.name: s.default for s in PARAM_SPECS}
     assert {n for n in table if _RATE_LOOP.fullmatch(n)} == set(PX4_RATE_DEFAULTS) == set(RATE_PARAMS)
-    for name, v in {**PX4_RATE_DEFAULTS, **PX4_ATTITUDE_DEFAULTS}.items():
+    for name, v in {**PX4_RATE_DEFAULTS, **PX4_ATTITUDE_DEFAULTS, **PX4_POSITION_DEFAULTS}.items():
         assert table[name] == v, name
 
 
@@ -42,6 +43,11 @@ def test_the_sitl_default_parameters_give_the_laws_default_gains():
     att, dflt = attitude_gains_from(store), AttitudeGains()
     assert (att.p, att.yaw_weight, att.rate_max[:2]) == (dflt.p, dflt.yaw_weight, dflt.rate_max[:2])
     assert att.rate_max[2] == pytest.approx(math.radians(PX4_ATTITUDE_DEFAULTS["MC_YAWRATE_MAX"]))
+    # and the position loop: the gains, the climb and tilt limits as the dataclass' defaults (the
+    # horizontal and descent limits and the thrust range are the airframe's, set per airframe)
+    pos, pdflt = position_gains_from(store, 10.0), PositionGains()
+    for f in ("pos_p", "vel_p", "vel_i", "vel_d", "vel_max_up", "tilt_max"):
+        assert getattr(pos, f) == pytest.approx(getattr(pdflt, f)), f
 
 
 def test_the_sitl_and_the_offboard_read_any_rate_parameters_alike():
