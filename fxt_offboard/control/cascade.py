@@ -23,8 +23,9 @@ import math
 import numpy as np
 
 from fxt_offboard.base.airframe import spin_sum
+from fxt_offboard.base.arrays import F64, FloatBuf, Floats
 from fxt_offboard.base.compiled import A1, compiled, jitable
-from fxt_offboard.base.rotations import angle_trig, thrust_axis, w_inv_mul, w_mul, wrap_pi
+from fxt_offboard.base.rotations import V3, Trig, angle_trig, thrust_axis, w_inv_mul, w_mul, wrap_pi
 from fxt_offboard.control.allocation import allocate, wrench
 from fxt_offboard.control.filters import fxt_filter_step, lowpass_step, prefilter_step
 from fxt_offboard.control.geometry import coriolis_n, thrust_attitude
@@ -83,28 +84,29 @@ TICK_VALID, TICK_REJECTED, TICK_RESTARTED = 1, 0, -1
 
 
 @jitable
-def _put3(out, i, v):
+def _put3(out: FloatBuf, i: int, v: Floats) -> None:
     out[i], out[i + 1], out[i + 2] = v[0], v[1], v[2]
 
 
 @jitable
-def _stab(cp, loop, axis, e, err):
+def _stab(cp: F64, loop: int, axis: int, e: float, err: FloatBuf) -> float:
     o = CP_STAB + (loop * 3 + axis) * STAB_COLS
     return stabilize(int(cp[o]), cp[o + 1], cp[o + 2], cp[o + 3], cp[o + 4], cp[o + 5], cp[o + 6], e, err)
 
 
 @jitable
-def _afx_gains(cp, base):
+def _afx_gains(cp: F64, base: int) -> F64:
     return cp[base + 2:base + 2 + 3 * AFX_COLS].reshape((3, AFX_COLS))
 
 
 @jitable
-def _eso_betas(cp, base):
+def _eso_betas(cp: F64, base: int) -> F64:
     return cp[base + 2 + 3 * AFX_COLS:base + OBS_COLS].reshape((3, 3))
 
 
 @jitable
-def _obs_estimate(cp, cs, base, sbase, flag, y, rate, out, err):
+def _obs_estimate(cp: F64, cs: F64, base: int, sbase: int, flag: int, y: Floats, rate: Floats, out: FloatBuf,
+                  err: FloatBuf) -> None:
     """d_hat[k] of one observer (zero without one)."""
     kind = cp[base]
     if kind == OBS_AFXTDO:
@@ -119,7 +121,8 @@ def _obs_estimate(cp, cs, base, sbase, flag, y, rate, out, err):
 
 
 @jitable
-def _obs_update(cp, cs, base, sbase, y, rate, model, dt, err):
+def _obs_update(cp: F64, cs: F64, base: int, sbase: int, y: Floats, rate: Floats, model: Floats, dt: float,
+                err: FloatBuf) -> None:
     kind = cp[base]
     if kind == OBS_AFXTDO:
         afxtdo_update(cs[sbase:sbase + 3], cs[sbase + 3:sbase + 6], cs[sbase + 6:sbase + 9], _afx_gains(cp, base),
@@ -129,7 +132,7 @@ def _obs_update(cp, cs, base, sbase, y, rate, model, dt, err):
 
 
 @jitable
-def _soft_limit(n, lim):
+def _soft_limit(n: float, lim: float) -> float:
     """The factor that takes a magnitude ``n`` smoothly under ``lim``: ``1 / (1 + (n/lim)^4)^(1/4)``
     (1 for n << lim, lim/n for n >> lim)."""
     if lim <= 0.0:
@@ -140,7 +143,7 @@ def _soft_limit(n, lim):
 
 
 @jitable
-def _saturation_aware(v_max, a_brake, e1, fb):
+def _saturation_aware(v_max: float, a_brake: float, e1: V3, fb: V3) -> tuple[V3, V3]:
     """docs/design.md §4.2: the virtual speed of (3.3) bounded, as a vector, by what the vehicle
     can still brake from (``sqrt(2 a_brake |e1|)``) and by ``v_max``; the step-2 coupling term
     ``e1`` bounded at ``a_brake`` likewise. Small errors are left to the fixed-time law."""
@@ -155,7 +158,7 @@ def _saturation_aware(v_max, a_brake, e1, fb):
 
 
 @jitable
-def _shaped(cp, cs, pos, ref_pos, ref_vel, dt):
+def _shaped(cp: F64, cs: F64, pos: V3, ref_pos: V3, ref_vel: V3, dt: float) -> tuple[V3, V3]:
     """docs/design.md §4.2: the position reference approached along a minimum-jerk path.
 
     When the reference jumps (at the first tick, and whenever it moves by more than its own velocity
@@ -201,13 +204,14 @@ def _shaped(cp, cs, pos, ref_pos, ref_vel, dt):
 
 
 @jitable
-def _mj(s):
+def _mj(s: float) -> float:
     """The minimum-jerk progress 10 s^3 - 15 s^4 + 6 s^5 (0 -> 1 with zero slope and curvature at both ends)."""
     return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
 
 
 @jitable
-def _position_step1(cp, cs, pos, vel, ref_pos, ref_vel, dt, v3a, v3b, err):
+def _position_step1(cp: F64, cs: F64, pos: V3, vel: V3, ref_pos: V3, ref_vel: V3, dt: float, v3a: FloatBuf,
+                    v3b: FloatBuf, err: FloatBuf) -> tuple[V3, V3, V3, V3]:
     """Position loop, step 1 (docs/design.md §4.1, §11 step 2): ``e1 = xi - xi_d`` (3.1), the
     virtual velocity ``v* = xi_d_dot - K1 sig(e1) - B1 sig(e1)`` (3.3), bounded by the
     saturation-aware law of §4.2 when it is on, the FxT command filter (3.4) -> ``(v_d[k],
@@ -226,7 +230,8 @@ def _position_step1(cp, cs, pos, vel, ref_pos, ref_vel, dt, v3a, v3b, err):
 
 
 @jitable
-def _translational_estimate(cp, cs, pos, vel, dt, v3a, err):
+def _translational_estimate(cp: F64, cs: F64, pos: V3, vel: V3, dt: float, v3a: FloatBuf,
+                            err: FloatBuf) -> tuple[V3, V3]:
     """The translational disturbance estimate ``d_hat[k]`` (AFxTDO (3.7), the ESO of docs/design.md
     §9, zero without an observer), algebraic in the current measurement (§11 step 3), and the one
     step 2 uses: ``d_hat`` through the Q-filter of §7.5 (``q_tau = 0``: unfiltered). Returns both."""
@@ -237,7 +242,8 @@ def _translational_estimate(cp, cs, pos, vel, dt, v3a, err):
 
 
 @jitable
-def _position_step2(cp, psi, ref_yaw, e1_c, v_d_dot, d_use, e2, err):
+def _position_step2(cp: F64, psi: float, ref_yaw: float, e1_c: V3, v_d_dot: V3, d_use: V3, e2: V3,
+                    err: FloatBuf) -> tuple[float, V3, bool]:
     """Position loop, step 2 (docs/design.md §4.1): the virtual control
     ``u_xi = v_d_dot - d_hat - e1 - K2 sig(e2) - B2 sig(e2)`` (3.5)/(3.26), then the thrust and
     attitude it asks for, ``(T_d, phi_c, theta_c)`` by (3.41) within the thrust and tilt limits, at
@@ -253,7 +259,8 @@ def _position_step2(cp, psi, ref_yaw, e1_c, v_d_dot, d_use, e2, err):
 
 
 @jitable
-def _attitude_reference(cp, cs, eta_c, ref_yaw_rate, dt, v3a, v3b):
+def _attitude_reference(cp: F64, cs: F64, eta_c: V3, ref_yaw_rate: float, dt: float, v3a: FloatBuf,
+                        v3b: FloatBuf) -> tuple[V3, V3]:
     """The attitude reference prefilter (docs/design.md §5, §11 step 4): ``eta_c`` -> ``(eta_d[k],
     eta_d_dot[k])``, the reference's yaw rate added to ``eta_d_dot`` when non-zero."""
     prefilter_step(cs[CS_PRE_ETA:CS_PRE_ETA + 3], cs[CS_PRE_RATE:CS_PRE_RATE + 3], cs[CS_INIT + 2:CS_INIT + 3],
@@ -266,7 +273,8 @@ def _attitude_reference(cp, cs, eta_c, ref_yaw_rate, dt, v3a, v3b):
 
 
 @jitable
-def _attitude_step3(cp, cs, euler, eta_d, eta_d_dot, dt, v3a, v3b, err):
+def _attitude_step3(cp: F64, cs: F64, euler: V3, eta_d: V3, eta_d_dot: V3, dt: float, v3a: FloatBuf, v3b: FloatBuf,
+                    err: FloatBuf) -> tuple[V3, V3, V3]:
     """Attitude loop, step 3 (docs/design.md §6.1, §6.2): ``e3 = eta - eta_d`` (3.42, yaw wrapped),
     ``w* = eta_d_dot - K3 sig(e3) - B3 sig(e3)`` (3.47) and the FxT command filter (3.49) ->
     ``(w_d[k], w_d_dot[k])``. Returns ``(e3, w_d, w_d_dot)``."""
@@ -279,7 +287,8 @@ def _attitude_step3(cp, cs, euler, eta_d, eta_d_dot, dt, v3a, v3b, err):
 
 
 @jitable
-def _attitude_step4(cp, cs, tr, euler, eta_dot, w_b, e3, w_d, w_d_dot, v3a, err):
+def _attitude_step4(cp: F64, cs: F64, tr: Trig, euler: V3, eta_dot: V3, w_b: V3, e3: V3, w_d: V3, w_d_dot: V3,
+                    v3a: FloatBuf, err: FloatBuf) -> tuple[V3, V3, V3]:
     """Attitude loop, step 4 (docs/design.md §6.3): ``e4 = eta_dot - w_d`` (3.50), the Coriolis term
     ``Cn`` (deviations D8, D9; zero with ``coriolis = false``), the rotational estimate ``tau_hat[k]``
     (AFxTDO (3.52), the ESO of §9, zero without an observer) and the normalized torque
@@ -297,7 +306,8 @@ def _attitude_step4(cp, cs, tr, euler, eta_dot, w_b, e3, w_d, w_d_dot, v3a, err)
 
 
 @jitable
-def _torque_allocation(cp, cs, tr, w_b, thrust_d, tau_n, out, err):
+def _torque_allocation(cp: F64, cs: F64, tr: Trig, w_b: V3, thrust_d: float, tau_n: V3, out: F64,
+                       err: FloatBuf) -> tuple[float, V3, float]:
     """Normalized -> physical torque (docs/design.md §6.4),
     ``tau_b = J0 ⊙ (W(eta) tau_n) + Jr Om_r,prev (w_b x e3)`` (the gyroscopic term with ``CP_GYRO``),
     then the allocation with yaw-first desaturation (§8, §11 step 6): the rotor speeds and what
@@ -325,7 +335,8 @@ def _torque_allocation(cp, cs, tr, w_b, thrust_d, tau_n, out, err):
 
 
 @jitable
-def _observer_models(cp, inp, tr, psi, w_b, cn, t_app, tau_app, om_r):
+def _observer_models(cp: F64, inp: Floats, tr: Trig, psi: float, w_b: V3, cn: V3, t_app: float, tau_app: V3,
+                     om_r: float) -> tuple[V3, V3]:
     """The model accelerations the observers advance with (docs/design.md §6.4, §7.1): of the
     applied thrust and torque, or, with ``CP_MEAS_ROTOR`` and measured speeds, of the wrench the
     rotors actually turn at. ``(T/m) R(eta) e3 - g e3`` and ``W^-1 (J0^-1 ⊙ (tau - Jr Om_r (w_b x e3)))
@@ -351,8 +362,8 @@ def _observer_models(cp, inp, tr, psi, w_b, cn, t_app, tau_app, om_r):
 
 
 @jitable
-def _put_outputs(cp, cs, out, rate_sp, thrust_d, eta_c, eta_d, eta_d_dot, v_d, d_hat, tau_hat, trans_model, rot_model,
-                 limited):
+def _put_outputs(cp: F64, cs: F64, out: FloatBuf, rate_sp: V3, thrust_d: float, eta_c: V3, eta_d: V3, eta_d_dot: V3,
+                 v_d: V3, d_hat: V3, tau_hat: V3, trans_model: V3, rot_model: V3, limited: bool) -> None:
     """The rest of the command (docs/design.md §3: the body-rate setpoint ``W(eta) w_d``, the
     requested ``T_d``; valid) and the telemetry of ``ControllerStatus`` (the estimates NaN without
     an observer, the adaptive gains ``h_hat``, ``lambda_hat`` of the AFxTDOs)."""
@@ -377,7 +388,7 @@ def _put_outputs(cp, cs, out, rate_sp, thrust_d, eta_c, eta_d, eta_d_dot, v_d, d
 
 
 @jitable
-def _tick(cp, cs, inp, out, err):
+def _tick(cp: F64, cs: F64, inp: Floats, out: F64, err: FloatBuf) -> None:
     """One tick of docs/design.md §11 for valid inputs, stage by stage; the command and telemetry
     into ``out``. ``v3a``, ``v3b`` receive the filters' and observers' outputs."""
     pos = (inp[IN_POS], inp[IN_POS + 1], inp[IN_POS + 2])
@@ -415,7 +426,7 @@ OUT_SIZE_CHECK = len(_CHECKED)
 
 
 @jitable
-def cascade_reset(cs):
+def cascade_reset(cs: FloatBuf) -> None:
     """Forget every filter and observer state (the next tick initializes them, docs/design.md §11);
     the last valid command and the count of rejected ticks are kept."""
     for i in range(CS_LAST):
@@ -423,7 +434,7 @@ def cascade_reset(cs):
 
 
 @jitable
-def _reject(cp, cs, out):
+def _reject(cp: F64, cs: F64, out: FloatBuf) -> None:
     """The last valid command again (the hover command if none), flagged invalid (docs/design.md §16)."""
     cs[CS_INVALID] += 1.0
     if cs[CS_HAS_LAST] != 0.0:
@@ -441,7 +452,7 @@ def _reject(cp, cs, out):
 
 
 @jitable
-def cascade_step_impl(cp, cs, inp, out):
+def cascade_step_impl(cp: F64, cs: F64, inp: Floats, out: F64) -> int:
     """One controller tick with the NaN policy of docs/design.md §16.
 
     A non-finite measurement or reference, a non-positive ``dt`` or a tilt at the Euler singularity
