@@ -43,6 +43,8 @@ class WireMessage:
     """A message decoded by the fast path, with the attributes and accessors of pymavlink's."""
 
     __slots__ = ("_sys", "_comp", "__dict__")
+    _sys: int  # source system and component, set by FastMessage.decode
+    _comp: int
     _type = ""
 
     def get_type(self) -> str:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Iterable, Mapping, Sequence
-from typing import Any
+from typing import Any, cast
 
 from fxt_offboard.base import frames
 from fxt_offboard.base.rotations import euler_zyx_from_quat, world_from_body
@@ -78,9 +78,9 @@ def pack_internals(values: Mapping[str, float | Sequence[float]]) -> list[float]
         if v is None:
             out.extend(_NANS[n])
         elif n == 1:
-            out.append(v)
+            out.append(cast(float, v))  # a name of one float holds a float
         else:
-            out.extend(v)
+            out.extend(cast(Sequence[float], v))
     out.extend(_NANS[58 - FXT_SIZE])
     return out
 

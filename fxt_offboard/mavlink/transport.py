@@ -219,7 +219,7 @@ class MemoryPipe:
             self.sent += 1
 
     def recv_all(self, limit: int = 10000) -> list[bytes]:
-        out = []
+        out: list[bytes] = []
         while self.inbox and len(out) < limit:
             out.append(self.inbox.popleft())
         return out

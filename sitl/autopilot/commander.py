@@ -20,6 +20,7 @@ from sitl.autopilot.land_detector import LandDetector
 from sitl.autopilot.navigator import Navigator, Orbit
 from sitl.autopilot.param_table import OBL_ACT_LAND, OBL_ACT_RTL
 from sitl.autopilot.parameters import ParamStore
+from sitl.autopilot.setpoints import OffboardSetpoint
 from sitl.autopilot.vehicle import IdleCommand, PositionCommand, RatesCommand, Vehicle, VehicleCommand
 
 __all__ = ["Commander", "FORCE_DISARM_MAGIC", "MANUAL_MODES", "POSCTL_ORBIT"]
@@ -35,7 +36,7 @@ class Commander:
     """Vehicle state machine: mode (``main``, ``sub``), ``armed``, ``failsafe``."""
 
     def __init__(self, vehicle: Vehicle, params: ParamStore, say: Callable[[int, str], None],
-                 heartbeat: Callable[[float], None], offboard_setpoint: Callable[[], object | None],
+                 heartbeat: Callable[[float], None], offboard_setpoint: Callable[[], OffboardSetpoint | None],
                  reached: Callable[[int], None] = lambda seq: None):
         self.vehicle = vehicle
         self.params = params
@@ -47,7 +48,8 @@ class Commander:
         self.reset()
 
     def reset(self) -> None:
-        self.main, self.sub = Main.AUTO, AutoSub.LOITER
+        self.main: int = Main.AUTO
+        self.sub: int = AutoSub.LOITER
         self.armed = False
         self.failsafe = False
         self.t_arm: float | None = None
@@ -222,7 +224,9 @@ class Commander:
             self._cmd = IdleCommand()
             return self._cmd
         if self.main == Main.OFFBOARD:
-            cmd = self.offboard_setpoint().command
+            sp = self.offboard_setpoint()
+            assert sp is not None  # alive: the failsafe above leaves OFFBOARD otherwise
+            cmd = sp.command
         elif self.main == Main.AUTO or (self.main == Main.POSCTL and self.sub == POSCTL_ORBIT):
             cmd, nxt = self.nav.command(now, self.sub if self.main == Main.AUTO else -1)
             if nxt is not None and self.main == Main.AUTO:

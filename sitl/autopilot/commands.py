@@ -157,8 +157,8 @@ class CommandHandler:
         speed = min(speed, self.c.params["MPC_XY_VEL_MAX"])
         behaviour = int(p[2]) if math.isfinite(p[2]) else 0
         target = self._local(cmd)
-        center = tuple(v.pos[i] if math.isnan(target[i]) else target[i] for i in range(3))
-        return self.c.orbit(Orbit(center, radius, speed, behaviour, v.euler[2]), now)
+        cx, cy, cz = (v.pos[i] if math.isnan(target[i]) else target[i] for i in range(3))
+        return self.c.orbit(Orbit((cx, cy, cz), radius, speed, behaviour, v.euler[2]), now)
 
     def _change_speed(self, p) -> int:
         kind, speed = p[0], p[1]

@@ -14,6 +14,7 @@ import contextlib
 import logging
 import math
 from collections.abc import Callable
+from pathlib import Path
 from typing import BinaryIO
 
 from pymavlink.dialects.v20 import common as mavlink
@@ -22,6 +23,7 @@ from fxt_offboard.base import frames
 from fxt_offboard.base.rotations import body_from_world, body_z_in_world
 from fxt_offboard.mavlink.px4 import Main, mode_name
 from sitl.autopilot import geo
+from sitl.autopilot.battery import Battery
 from sitl.autopilot.commander import POSCTL_ORBIT, Commander
 from sitl.autopilot.log_store import LogStore
 from sitl.autopilot.log_topics import ARMING_STATE_ARMED, ARMING_STATE_STANDBY, INTERVALS_S, NAV_STATE, TOPICS
@@ -50,7 +52,7 @@ class FlightLogger:
     """Writes the flight logs into ``store``; ``battery()`` returns the simulated battery."""
 
     def __init__(self, store: LogStore, vehicle: Vehicle, commander: Commander, params: ParamStore,
-                 battery: Callable[[], object], sysid: int = 1, compid: int = 1, mission_name: str = ""):
+                 battery: Callable[[], Battery], sysid: int = 1, compid: int = 1, mission_name: str = ""):
         self.store = store
         self.vehicle = vehicle
         self.commander = commander
@@ -64,7 +66,7 @@ class FlightLogger:
         self.airframe_name = af.name
         self.w: UlogWriter | None = None
         self._f: BinaryIO | None = None
-        self.path = None
+        self.path: Path | None = None
         self.files: list = []  # the logs this logger wrote
         self._due: dict[str, float] = {}
         self._t_flush = 0.0
@@ -132,6 +134,7 @@ class FlightLogger:
 
     def _flush(self, now: float) -> None:
         self._t_flush = now
+        assert self.w is not None  # called while a log is open
         try:
             self.w.sync()
             self.w.flush()
@@ -170,6 +173,7 @@ class FlightLogger:
 
     def _sample(self, now: float) -> None:
         w = self.w
+        assert w is not None  # called while a log is open
         us = int(round(now * 1e6))
         due_at = self._due
         changes = self._changes()

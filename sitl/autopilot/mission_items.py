@@ -136,6 +136,6 @@ def item_from_message(msg, mission_type: int) -> tuple[Item | None, int]:
         return None, M.MAV_MISSION_INVALID_PARAM1
     if cmd == NavCmd.WAYPOINT and math.isfinite(params[1]) and params[1] < 0.0:
         return None, M.MAV_MISSION_INVALID_PARAM2
-    p = tuple(0.0 if (i < 3 and not math.isfinite(v)) else float(v) for i, v in enumerate(params))
-    return Item(int(msg.seq), frame, cmd, int(msg.current), int(msg.autocontinue), *p, x, y, float(msg.z),
+    p1, p2, p3, p4 = (0.0 if (i < 3 and not math.isfinite(v)) else float(v) for i, v in enumerate(params))
+    return Item(int(msg.seq), frame, cmd, int(msg.current), int(msg.autocontinue), p1, p2, p3, p4, x, y, float(msg.z),
                 mission_type), M.MAV_MISSION_ACCEPTED

@@ -79,7 +79,8 @@ class Navigator:
     def hold(self, pos: V3, yaw: float) -> None:
         """Hold (AUTO.LOITER) at ``pos`` (NaN components: where the vehicle is) with heading ``yaw``."""
         v = self.vehicle
-        self.hold_pos = tuple(v.pos[i] if math.isnan(pos[i]) else pos[i] for i in range(3))
+        x, y, z = (v.pos[i] if math.isnan(pos[i]) else pos[i] for i in range(3))
+        self.hold_pos: V3 = (x, y, z)
         self.hold_yaw = v.euler[2] if math.isnan(yaw) else yaw
         self.hold_speed: float | None = None
 
@@ -211,6 +212,7 @@ class Navigator:
 
     def _orbit(self) -> PositionCommand:
         o = self.orbit
+        assert o is not None  # called by command() only with an orbit
         v = self.vehicle
         dx, dy = v.pos[0] - o.center[0], v.pos[1] - o.center[1]
         d = math.hypot(dx, dy)

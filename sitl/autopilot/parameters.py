@@ -149,9 +149,9 @@ def rate_gains_from(params: ParamStore) -> RateGains:
 
 def attitude_gains_from(params: ParamStore) -> AttitudeGains:
     """MC_ROLL_P, MC_PITCH_P, MC_YAW_P, MC_YAW_WEIGHT and the rate limits MC_*RATE_MAX [deg/s]."""
-    lim = tuple(max(math.radians(params[f"MC_{a}RATE_MAX"]), 1e-3) for a, _ in RATE_AXES)
+    lim_roll, lim_pitch, lim_yaw = (max(math.radians(params[f"MC_{a}RATE_MAX"]), 1e-3) for a, _ in RATE_AXES)
     return AttitudeGains(p=(params["MC_ROLL_P"], params["MC_PITCH_P"], params["MC_YAW_P"]),
-                         yaw_weight=max(params["MC_YAW_WEIGHT"], 1e-3), rate_max=lim)
+                         yaw_weight=max(params["MC_YAW_WEIGHT"], 1e-3), rate_max=(lim_roll, lim_pitch, lim_yaw))
 
 
 def position_gains_from(params: ParamStore, thrust_max: float) -> PositionGains:
@@ -241,7 +241,7 @@ class ParamProtocol:
             return 0
         order, sent = self.params.order, 0
         for link, i in list(self._lists.items()):
-            frames = []
+            frames: list[bytes] = []
             while i < len(order) and len(frames) < LIST_PER_SERVICE:
                 frame = self.value_frame(order[i])
                 if not self.budget.spend(link, len(frame), now):

@@ -21,6 +21,7 @@ import logging
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Protocol
 
 from fxt_offboard.base.clock import Clock, RealTimePacer, SimClock, WallClock
 from fxt_offboard.control.rate_control import RateController, default_rate_gains, torque_authority
@@ -60,6 +61,17 @@ def build_vehicle(config: VehicleConfig) -> Vehicle:
                    estimator=Estimator(config.sensors, config.loop_dt, x0))
 
 
+class Transport(Protocol):
+    """What the server uses of an endpoint (:class:`~fxt_offboard.mavlink.transport.UdpEndpoint`,
+    ``MemoryPipe``, or a test's wrapper of one)."""
+
+    def send(self, data: bytes, /) -> None: ...
+
+    def recv_all(self) -> list[bytes]: ...
+
+    def close(self) -> None: ...
+
+
 @dataclass
 class TickStats:
     ticks: int = 0
@@ -80,7 +92,7 @@ class SitlServer:
     ``px4_only``: the autopilot's real-PX4 face (:class:`~sitl.autopilot.autopilot.Autopilot`).
     """
 
-    def __init__(self, config: VehicleConfig, endpoints: Sequence[tuple[str, object]], lockstep: bool = True,
+    def __init__(self, config: VehicleConfig, endpoints: Sequence[tuple[str, Transport]], lockstep: bool = True,
                  realtime_rate: float = 1.0, clock: Clock | None = None, params: ParamStore | None = None,
                  signing_key: bytes | None = None, allow_sysids: Sequence[int] = (), spin: bool = False,
                  log_store: LogStore | None = None, px4_only: bool = False):
@@ -97,7 +109,7 @@ class SitlServer:
                             px4_only=px4_only)
         self.ap.params.set_internal("SIM_SPEED", realtime_rate)
         self.endpoints = [e for _, e in endpoints]
-        self.links: list[tuple[Link, object]] = [(self.ap.add_link(n, e.send), e) for n, e in endpoints]
+        self.links: list[tuple[Link, Transport]] = [(self.ap.add_link(n, e.send), e) for n, e in endpoints]
         # per link: datagrams read but not yet handled (at most one bounded read, see poll)
         self._backlog: list[collections.deque[bytes]] = [collections.deque() for _ in self.links]
         self._first_link = -1

@@ -111,7 +111,7 @@ class SetpointIntake:
             rates = (msg.body_roll_rate, msg.body_pitch_rate, yaw_rate)
             if not (math.isfinite(sum(rates)) and all(abs(r) <= MAX_RATE_SP for r in rates)):
                 return self._reject(now, f"body rates {rates!r} non-finite or beyond {MAX_RATE_SP:g} rad/s")
-            cmd = RatesCommand(frames.flu_from_frd(rates), thr * self.thrust_max)
+            cmd: VehicleCommand = RatesCommand(frames.flu_from_frd(rates), thr * self.thrust_max)
             self._accept(OffboardSetpoint(cmd, now, echo, "rates", rates, thr))
         elif att_given:
             q = tuple(msg.q)

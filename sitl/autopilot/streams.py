@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
+from contextlib import AbstractContextManager
 
 from pymavlink.dialects.v20 import common as mavlink
 
@@ -143,7 +144,7 @@ class Streams:
         self._mission_seen: tuple[int, int, int] | None = None
 
     # ------------------------------------------------------------------ scheduling
-    def publish(self, now: float, tick_state: bool, batch: Callable[[], object]) -> None:
+    def publish(self, now: float, tick_state: bool, batch: Callable[[], AbstractContextManager[object]]) -> None:
         """Once per control tick. With ``tick_state`` first the tick's ODOMETRY, at once and in a
         datagram of its own (the lockstep state message, docs/mavlink.md: it is what the offboard is
         waiting for); then, inside ``batch()`` (a context that packs frames into shared datagrams),
@@ -360,8 +361,8 @@ class Streams:
         sp = self.intake.sp
         offboard = sp is not None and self.commander.main == Main.OFFBOARD
         mask = M.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE
-        rates = sp.rate_sp_frd if offboard else (0.0, 0.0, 0.0)
-        thr = sp.thrust_norm if offboard else self.vehicle.last_thrust / self.thrust_max
+        rates = sp.rate_sp_frd if sp is not None and offboard else (0.0, 0.0, 0.0)
+        thr = sp.thrust_norm if sp is not None and offboard else self.vehicle.last_thrust / self.thrust_max
         return self._pack(self.enc.attitude_target_encode(int(now * 1e3), mask, [1.0, 0.0, 0.0, 0.0], rates[0],
                                                           rates[1], rates[2], thr))
 

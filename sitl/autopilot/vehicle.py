@@ -127,7 +127,7 @@ class Vehicle:
     def reset(self) -> None:
         self.x = list(self.initial_state)
         self.held = True  # launch hold until the first arming
-        self.rotor_cmd = tuple(self.x[13:17])
+        self.rotor_cmd: tuple[float, float, float, float] = (self.x[13], self.x[14], self.x[15], self.x[16])
         self.saturated = False
         self.last_thrust = 0.0
         # the inner loop's setpoints of the last period (None where it did not run): what the flight

@@ -85,7 +85,7 @@ def _repair_timestamps(t: np.ndarray) -> int:
     return int(len(idx))
 
 
-def _wire_dtype(cls: type) -> np.dtype:
+def _wire_dtype(cls: type[Any]) -> np.dtype:
     """numpy structured dtype of a message's full payload in wire order (little endian, packed)."""
     fmt = cls.unpacker.format
     codes = {"Q": "<u8", "q": "<i8", "I": "<u4", "i": "<i4", "H": "<u2", "h": "<i2", "B": "u1", "b": "i1",
@@ -94,7 +94,7 @@ def _wire_dtype(cls: type) -> np.dtype:
     names = list(cls.ordered_fieldnames)
     if len(tokens) != len(names):  # pragma: no cover (generator invariant)
         raise RuntimeError(f"cannot map {cls.msgname} format {fmt!r} onto {names}")
-    fields = []
+    fields: list[tuple[str, str] | tuple[str, str, tuple[int]]] = []
     for name, (count, code) in zip(names, tokens):
         k = int(count) if count else 1
         if code == "s":
@@ -292,6 +292,7 @@ class TlogContents:
                 k = min(p, size)
                 raw[g, :k] = sliding_window_view(buf, p)[start[g]][:, :k]
         rec = raw.view(dt).reshape(m)
+        assert dt.names is not None  # a structured dtype (_wire_dtype)
         out: dict[str, np.ndarray] = {name: rec[name].copy() for name in dt.names}
         out["_index"] = idx
         out["_time_us"] = self.time_us[idx]
