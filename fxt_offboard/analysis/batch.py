@@ -22,7 +22,7 @@ import math
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -61,7 +61,8 @@ class Run:
     def varied(self, overrides: Mapping[str, Any], **tags: Any) -> Run:
         """This run with dotted keys changed: ``mission.<key>`` or ``profile.<key>`` (see
         :func:`fxt_offboard.base.config.replaced`); ``tags`` are added to the run's tags."""
-        mission, profile = {}, {}
+        mission: dict[str, Any] = {}
+        profile: dict[str, Any] = {}
         for key, value in overrides.items():
             head, _, rest = key.partition(".")
             if head not in ("mission", "profile") or not rest:
@@ -138,7 +139,8 @@ def fly_batch(runs: Sequence[Run], logs: bool = False, n_threads: int | None = N
         done += 1
         if progress is not None:
             progress(done, len(runs))
-    return BatchResult(tuple(results), time.perf_counter() - wall0, n_threads)
+    flown = [r for r in results if r is not None]  # (every index was flown above)
+    return BatchResult(tuple(flown), time.perf_counter() - wall0, n_threads)
 
 
 def _fly_one(i: int, run: Run, logs: bool) -> RunResult:
@@ -150,7 +152,28 @@ def _fly_one(i: int, run: Run, logs: bool) -> RunResult:
                      flog if logs else None)
 
 
-def _stack(arrays: list[FlightArrays], params: list[np.ndarray]):
+class _GroupArgs(NamedTuple):
+    """:func:`fly_group`'s arguments but the log and ``flown``: row ``i`` of each is run ``i``'s."""
+
+    pp: np.ndarray
+    dist: np.ndarray
+    cp: np.ndarray
+    cs: np.ndarray
+    x: np.ndarray
+    ref_t: np.ndarray
+    ref_v: np.ndarray
+    noise: np.ndarray
+    noisy: np.ndarray
+    hist: np.ndarray
+    d: np.ndarray
+    dt: np.ndarray
+    h: np.ndarray
+    sub: np.ndarray
+    n_ticks: np.ndarray
+    out: np.ndarray
+
+
+def _stack(arrays: list[FlightArrays], params: list[np.ndarray]) -> _GroupArgs:
     """One group's arguments of :func:`fly_group` (tables padded to the group's longest)."""
     n = len(arrays)
     n_rows = max(1, max(a.dist.shape[0] for a in arrays))
@@ -167,18 +190,18 @@ def _stack(arrays: list[FlightArrays], params: list[np.ndarray]):
         ref_t[i, :a.ref_t.shape[0]] = a.ref_t
         ref_v[i, :a.ref_t.shape[0]] = a.ref_v
         noise[i, :a.noise.shape[0]] = a.noise
-    return (np.stack([a.pp for a in arrays]), dist, np.stack(params), np.zeros((n, C.CS_SIZE)),
-            np.stack([a.x0 for a in arrays]), ref_t, ref_v, noise, np.array([a.noisy for a in arrays]), hist,
-            np.array([a.delay for a in arrays], dtype=np.int64), np.array([a.dt for a in arrays]),
-            np.array([a.h for a in arrays]), np.array([a.sub for a in arrays], dtype=np.int64),
-            np.array([a.n_ticks for a in arrays], dtype=np.int64), np.full((n, C.OUT_SIZE), math.nan))
+    return _GroupArgs(np.stack([a.pp for a in arrays]), dist, np.stack(params), np.zeros((n, C.CS_SIZE)),
+                      np.stack([a.x0 for a in arrays]), ref_t, ref_v, noise, np.array([a.noisy for a in arrays]),
+                      hist, np.array([a.delay for a in arrays], dtype=np.int64), np.array([a.dt for a in arrays]),
+                      np.array([a.h for a in arrays]), np.array([a.sub for a in arrays], dtype=np.int64),
+                      np.array([a.n_ticks for a in arrays], dtype=np.int64), np.full((n, C.OUT_SIZE), math.nan))
 
 
 def _fly_group(runs: list[Run], logs: bool):
     arrays = [flight_arrays(r.mission) for r in runs]
     made = [controller_params(r.controller, r.mission.airframe, r.profile) for r in runs]
     args = _stack(arrays, [cp for cp, _ in made])
-    cs = args[3]
+    cs = args.cs
     log_rows = np.empty((len(runs), max(a.n_ticks for a in arrays), E.LOG_WIDTH))
     flown = np.zeros(len(runs), dtype=np.int64)
     fly_group(*args, log_rows, flown)

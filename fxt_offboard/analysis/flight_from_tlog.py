@@ -169,10 +169,10 @@ def _state(odom: _Series, rows: np.ndarray) -> dict[str, np.ndarray]:
     with np.errstate(invalid="ignore", divide="ignore"):
         q = q / qn
     euler = np.array([euler_zyx_from_quat(q_enu_flu_from_ned_frd(qq)) for qq in q.tolist()], dtype=np.float64)
-    return {"pos": _cols(enu_from_ned(pos_ned.T)),
-            "vel": _cols(enu_from_ned(world_from_body_array(q, v_frd).T)),
+    return {"pos": _cols(enu_from_ned(tuple(pos_ned.T))),
+            "vel": _cols(enu_from_ned(tuple(world_from_body_array(q, v_frd).T))),
             "euler": euler.reshape(len(rows), 3),
-            "omega": _cols(flu_from_frd(w_frd.T))}
+            "omega": _cols(flu_from_frd(tuple(w_frd.T)))}
 
 
 def _internals(fxt: _Series, gt: _Series, rows: np.ndarray, missing: dict[str, int]) -> dict[str, np.ndarray]:

@@ -67,12 +67,28 @@ class MetricWindows(Protocol):
     Any object with these attributes works (a mission config, a dataclass, a SimpleNamespace).
     """
 
-    t_from: float  # start of the "whole run" metrics (2 s: after the hover at the start) [s]
-    window: tuple[float, float]  # disturbance-rejection window t0, t1 (20-40 s) [s]
-    step_times: Sequence[float]  # reference step times (40, 80 s) [s]
-    settle_band: float  # settling band as a fraction of the step size (0.02)
+    # read-only properties, so that a frozen dataclass (the mission's [metrics] table) matches
+    @property
+    def t_from(self) -> float:
+        """Start of the "whole run" metrics (2 s: after the hover at the start) [s]."""
+
+    @property
+    def window(self) -> tuple[float, float]:
+        """Disturbance-rejection window t0, t1 (20-40 s) [s]."""
+
+    @property
+    def step_times(self) -> Sequence[float] | None:
+        """Reference step times (40, 80 s) [s]; None: no step metrics."""
+
+    @property
+    def settle_band(self) -> float:
+        """Settling band as a fraction of the step size, 0.02 by default."""
+
+    @property
+    def smooth_s(self) -> float:
+        """Width of the centred moving average used for settling (0.5 s) [s]."""
+
     # (optional) settle_band_abs: an absolute band [m; rad for yaw] instead, when not None
-    smooth_s: float  # width of the centred moving average used for settling (0.5 s) [s]
 
 
 # --------------------------------------------------------------------------------------------------
@@ -394,7 +410,7 @@ def compute_metrics(log: FlightLog, windows: MetricWindows) -> dict:
     flog = log
     t_from = float(windows.t_from)
     window = (float(windows.window[0]), float(windows.window[1]))
-    step_times = tuple(float(s) for s in windows.step_times)
+    step_times = tuple(float(s) for s in windows.step_times or ())
     band = float(windows.settle_band)
     band_abs = getattr(windows, "settle_band_abs", None)
     smooth_s = float(windows.smooth_s)

@@ -21,6 +21,7 @@ from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 
 from fxt_offboard.analysis.figure import agg_figure
@@ -105,7 +106,7 @@ class _Canvas:
 
     def legend(self, ax: Axes | None = None, ncol: int = 6) -> None:
         """One figure legend below the panels, with every distinct label of the figure."""
-        seen: dict[str, object] = {}
+        seen: dict[str, Artist] = {}
         for a in ([ax] if ax is not None else self.axs.flat):
             for h, lab in zip(*a.get_legend_handles_labels()):
                 seen.setdefault(lab, h)

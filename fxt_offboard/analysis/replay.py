@@ -23,7 +23,7 @@ from __future__ import annotations
 import datetime as _dt
 import logging
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Set
 from dataclasses import dataclass
 from typing import Any
 
@@ -254,9 +254,9 @@ def _message_counts(contents: TlogContents, span: _Span) -> tuple[list[dict], di
         by_src_type.setdefault(src, {})[name] = int(c)
         type_sources.setdefault(name, []).append(source_label(src // 256, src % 256))
     counts = contents.counts()
-    messages = [{"type": name, "count": int(counts[name]), "rate_hz": span.rate(counts[name]),
-                 "sources": type_sources[name]} for name in counts]
-    messages.sort(key=lambda m: (-m["count"], m["type"]))
+    messages: list[dict[str, Any]] = [{"type": name, "count": int(counts[name]), "rate_hz": span.rate(counts[name]),
+                                       "sources": type_sources[name]} for name in counts]
+    messages.sort(key=lambda m: (-int(m["count"]), str(m["type"])))
     return messages, by_src_type
 
 
@@ -275,8 +275,8 @@ def _source_table(contents: TlogContents, hb: dict[str, np.ndarray], autopilots:
                                  "heartbeats": int(np.count_nonzero(sel)), "type": None, "autopilot": None,
                                  "role": "no heartbeat"}
         if sel.any():
-            typ = np.bincount(hb["type"][sel].astype(np.int64)).argmax()
-            ap = np.bincount(hb["autopilot"][sel].astype(np.int64)).argmax()
+            typ = int(np.bincount(hb["type"][sel].astype(np.int64)).argmax())
+            ap = int(np.bincount(hb["autopilot"][sel].astype(np.int64)).argmax())
             entry["type"] = _enum_name("MAV_TYPE", typ)
             entry["autopilot"] = _enum_name("MAV_AUTOPILOT", ap)
             entry["role"] = ("autopilot" if (sysid, compid) in autopilots
@@ -377,7 +377,7 @@ def fmt_duration(s: float) -> str:
     return f"{s:.0f} s ({int(h)} h {int(m)} min)"
 
 
-def text_table(header: list[str], rows: list[list[str]], right: set[int] = frozenset()) -> list[str]:
+def text_table(header: list[str], rows: list[list[str]], right: Set[int] = frozenset()) -> list[str]:
     widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(header)]
 
     def line(cells: list[str]) -> str:

@@ -65,7 +65,7 @@ def _attitude(ulog: ULog, t0: int, marks: ModeMarks, path: Path) -> Path | None:
     fig, axs = new_figure("vehicle_attitude (FRD body in NED, ZYX Euler)", 3)
     for i, (ax, name) in enumerate(zip(axs, ("roll", "pitch", "yaw"))):
         draw_line(ax, _time(att, t0), e[i], label=name)
-        if e_sp is not None and np.isfinite(e_sp[i]).any():
+        if sp is not None and e_sp is not None and np.isfinite(e_sp[i]).any():
             draw_line(ax, _time(sp, t0), e_sp[i], label=f"{name} setpoint", linestyle="--")
         ax.set_ylabel(f"{name} [deg]")
     return save_figure(fig, axs, marks, path)

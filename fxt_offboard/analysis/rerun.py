@@ -57,7 +57,7 @@ from fxt_offboard.analysis.rerun_log import (
 )
 from fxt_offboard.analysis.rerun_report import ATOL, RTOL, RerunReport, SignalDiff, compare_signal
 from fxt_offboard.base.airframe import Airframe, load_airframe
-from fxt_offboard.control.controllers import CONTROLLERS, CascadeController, Reference, make_controller
+from fxt_offboard.control.controllers import CONTROLLERS, Controller, Reference, make_controller
 from fxt_offboard.control.gains import Profile, bundled_profiles, load_profile
 from fxt_offboard.mavlink.layouts import (
     AUTOPILOT_ID,
@@ -128,7 +128,7 @@ class _Odo:
             setattr(self, name, v)
 
 
-def _feed(ctrl: CascadeController, ticks: LoggedTicks, refs: np.ndarray, reps: np.ndarray, output: str,
+def _feed(ctrl: Controller, ticks: LoggedTicks, refs: np.ndarray, reps: np.ndarray, output: str,
           control_dt: float, af: Airframe) -> _Fed:
     """Step the controller through the ticks exactly as the offboard did, and record its outputs."""
     od, keep = ticks.od, ticks.keep
@@ -221,10 +221,10 @@ def _check_airframe(af: Airframe, pairs: dict[str, Any], warn: Warnings) -> None
                          f"(the rerun uses {af.name}; pass airframe= for the one that flew)")
 
 
-def _check_bound(ctrl: CascadeController, pairs: dict[str, Any], prof: Profile, warn: Warnings) -> None:
-    logged_bound = pairs.get("t_ob_bound")
-    if (logged_bound is None) != (ctrl.t_ob_bound is None) or (
-            logged_bound is not None and not math.isclose(logged_bound, ctrl.t_ob_bound, rel_tol=1e-9)):
+def _check_bound(ctrl: Controller, pairs: dict[str, Any], prof: Profile, warn: Warnings) -> None:
+    logged_bound, bound = pairs.get("t_ob_bound"), ctrl.t_ob_bound
+    if (logged_bound is None) != (bound is None) or (
+            logged_bound is not None and bound is not None and not math.isclose(logged_bound, bound, rel_tol=1e-9)):
         warn.add(f"profile {prof.name!r} gives an observer settling bound {ctrl.t_ob_bound}, the flight logged "
                  f"{logged_bound}: the profile's gains have changed since the flight")
 

@@ -32,7 +32,7 @@ import numpy as np
 
 from fxt_offboard.base.clock import Clock, RealTimePacer, WallClock
 from fxt_offboard.mavlink.tlog import TlogContents, read_tlog
-from fxt_offboard.mavlink.transport import endpoint_from_url
+from fxt_offboard.mavlink.transport import UdpEndpoint, endpoint_from_url
 
 __all__ = ["restream", "restream_to_url", "RestreamStats", "relative_times", "DEFAULT_SPIN_S", "DEFAULT_MAX_SLEEP_S"]
 
@@ -235,6 +235,15 @@ def restream(
     return stats
 
 
+def _to_first_talker(ep: UdpEndpoint) -> Callable[[bytes], None]:
+    """A send for a listening endpoint: frames go to whoever talked first (dropped until then)."""
+    def send(frame: bytes) -> None:
+        if ep.peer is None:
+            ep.recv_all()  # adopt the first talker
+        ep.send(frame)
+    return send
+
+
 def restream_to_url(
     contents: TlogContents | str | os.PathLike[str],
     url: str,
@@ -246,13 +255,9 @@ def restream_to_url(
     that are dropped, as on a link with nobody listening). ``kwargs`` go to :func:`restream`."""
     ep = endpoint_from_url(url)
     try:
-        if ep.remote is None:
-            def send(frame: bytes) -> None:
-                if ep.peer is None:
-                    ep.recv_all()  # adopt the first talker
-                ep.send(frame)
-        else:
-            send = ep.send
+        send: Callable[[bytes], None] = ep.send
+        if isinstance(ep, UdpEndpoint) and ep.remote is None:
+            send = _to_first_talker(ep)
         return restream(contents, send, speed, **kwargs)
     finally:
         ep.close()

@@ -18,6 +18,7 @@ at run time, and an airframe cannot name one (:data:`LAYOUTS`).
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -159,7 +160,7 @@ def bundled_airframes() -> list[str]:
     return sorted(p.name[:-5] for p in d.iterdir() if p.name.endswith(".toml"))
 
 
-def load_airframe(name_or_path: str | Path, base_dir: Path | None = None) -> Airframe:
+def load_airframe(name_or_path: str | os.PathLike[str], base_dir: Path | None = None) -> Airframe:
     """Load a bundled airframe by name (``paper_quad``) or a TOML file by path.
 
     Relative paths are resolved against ``base_dir`` (the mission file's folder) first.

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Protocol, Self, TypeVar
 
 from fxt_offboard.base.rotations import quat_canonical, quat_mul, wrap_pi
 
@@ -34,26 +35,34 @@ __all__ = [
 ]
 
 V3 = tuple[float, float, float]
+
+
+class _Signed(Protocol):
+    def __neg__(self) -> Self: ...
+
+
+# a component: a float, or a column of them (an array) to convert many vectors at once
+C = TypeVar("C", bound=_Signed)
 Q = tuple[float, float, float, float]
 _S = math.sqrt(0.5)
 
 
-def ned_from_enu(v: Sequence[float]) -> V3:
+def ned_from_enu(v: Sequence[C]) -> tuple[C, C, C]:
     """Position / velocity / force: ENU (e, n, u) -> NED (n, e, d)."""
     return (v[1], v[0], -v[2])
 
 
-def enu_from_ned(v: Sequence[float]) -> V3:
+def enu_from_ned(v: Sequence[C]) -> tuple[C, C, C]:
     """Position / velocity / force: NED (n, e, d) -> ENU (e, n, u)."""
     return (v[1], v[0], -v[2])
 
 
-def frd_from_flu(v: Sequence[float]) -> V3:
+def frd_from_flu(v: Sequence[C]) -> tuple[C, C, C]:
     """Body vector (rates, torques): FLU -> FRD."""
     return (v[0], -v[1], -v[2])
 
 
-def flu_from_frd(v: Sequence[float]) -> V3:
+def flu_from_frd(v: Sequence[C]) -> tuple[C, C, C]:
     """Body vector (rates, torques): FRD -> FLU."""
     return (v[0], -v[1], -v[2])
 

@@ -24,7 +24,7 @@ __all__ = ["campaign_report", "varied_columns", "position_fxt_bound"]
 def varied_columns(camp: Campaign, table: pa.Table) -> list[str]:
     """The table's columns of the keys the campaign grids or samples (vectors by component)."""
     names = table.column_names
-    out = []
+    out: list[str] = []
     for ax in (*camp.grid, *camp.sample):
         for key in axis_keys(ax):
             out.extend(n for n in names if n == key or n.startswith(key + "["))
@@ -34,11 +34,14 @@ def varied_columns(camp: Campaign, table: pa.Table) -> list[str]:
 def position_fxt_bound(profile: str) -> float | None:
     """Lemma 1's settling bound (2.10) of AFxTDOBC's position step (3.3), ``1/(K1 (1 - a)) + 1/(B1 (b - 1))``
     with ``a = p/q``, ``b = q/p``, the slowest axis: the fixed-time claim in its simplest form (the
-    cascade's own bound adds the filter's and the inner loops')."""
+    cascade's own bound adds the filter's and the inner loops'); None without AFxTDOBC gains."""
     prof = load_profile(profile)
     a, b = prof.common.p / prof.common.q, prof.common.q / prof.common.p
+    if prof.afxtdobc is None:
+        return None
     pos = prof.afxtdobc.position
-    return max(1.0 / (k * (1.0 - a)) + 1.0 / (bb * (b - 1.0)) for k, bb in zip(pos.k1, pos.b1) if k > 0 and bb > 0)
+    return max((1.0 / (k * (1.0 - a)) + 1.0 / (bb * (b - 1.0)) for k, bb in zip(pos.k1, pos.b1) if k > 0 and bb > 0),
+               default=None)
 
 
 def _command_text(camp: Campaign, command: str) -> str:

@@ -41,7 +41,7 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -54,6 +54,7 @@ __all__ = ["Campaign", "GridAxis", "SampleAxis", "RunSpec", "load_campaign", "ex
 
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")
 _MAX_RUNS = 1_000_000
+_T = TypeVar("_T")
 
 
 @dataclass(frozen=True)
@@ -177,6 +178,7 @@ def _grid_values(ax: GridAxis, source: str, key: str) -> list:
     forms = [f for f in ("values", "logspace", "linspace") if getattr(ax, f) is not None]
     if len(forms) != 1:
         raise ConfigError(source, key, "exactly one of values, logspace, linspace", forms or "none")
+    vals: list[Any]
     if ax.values is not None:
         vals = list(ax.values)
         if not vals:
@@ -189,7 +191,7 @@ def _grid_values(ax: GridAxis, source: str, key: str) -> list:
         vals = (np.geomspace(lo, hi, int(n)) if forms[0] == "logspace" else np.linspace(lo, hi, int(n))).tolist()
     if ax.directions is not None:
         base = ax.base or (0.0, 0.0, 0.0)
-        out = []
+        out: list[Any] = []
         for d in ax.directions:
             norm = math.sqrt(sum(c * c for c in d))
             if not norm > 0.0:
@@ -227,10 +229,11 @@ def _check_sample(ax: SampleAxis, source: str, key: str) -> None:
         if getattr(ax, name) is None:
             raise ConfigError(source, f"{key}.{name}", f"a value (dist = {ax.dist!r} needs {', '.join(need)})",
                               "missing key")
-    if ax.dist in ("uniform", "loguniform") and not ax.low < ax.high:
-        raise ConfigError(source, f"{key}.high", f"> low ({ax.low})", ax.high)
-    if ax.dist == "loguniform" and not ax.low > 0.0:
-        raise ConfigError(source, f"{key}.low", "> 0 for loguniform", ax.low)
+    low, high = ax.low, ax.high
+    if ax.dist in ("uniform", "loguniform") and low is not None and high is not None and not low < high:
+        raise ConfigError(source, f"{key}.high", f"> low ({low})", high)
+    if ax.dist == "loguniform" and low is not None and not low > 0.0:
+        raise ConfigError(source, f"{key}.low", "> 0 for loguniform", low)
     if ax.dist == "choice" and not ax.values:
         raise ConfigError(source, f"{key}.values", "at least one value", ax.values)
 
@@ -248,7 +251,8 @@ def load_campaign(path: str | Path) -> Campaign:
         raise ConfigError(source, "campaign", "a [campaign] table", top if top is not None else "missing key")
     header = from_table(_Header, {k: v for k, v in top.items() if k not in ("grid", "sample")}, source, "campaign")
     check_keys(top, set(_Header.__dataclass_fields__) | {"grid", "sample"}, source, "campaign")
-    grids, samples = [], []
+    grids: list[GridAxis] = []
+    samples: list[SampleAxis] = []
     seen: dict[str, str] = {}
     for kind, cls, out in (("grid", GridAxis, grids), ("sample", SampleAxis, samples)):
         tables = top.get(kind, [])
@@ -286,11 +290,11 @@ def load_campaign(path: str | Path) -> Campaign:
 
 
 def _grid_points(camp: Campaign) -> list[tuple[tuple[str, Any], ...]]:
-    axes = []
+    axes: list[list[tuple[tuple[str, Any], ...]]] = []
     for i, ax in enumerate(camp.grid):
         vals = _grid_values(ax, camp.source, f"campaign.grid[{i}]")
         if ax.keys is None:
-            axes.append([((ax.key, v),) for v in vals])
+            axes.append([((axis_keys(ax)[0], v),) for v in vals])
         else:
             axes.append([tuple(zip(ax.keys, row)) for row in vals])
     return [tuple(kv for part in c for kv in part) for c in itertools.product(*axes)] if axes else [()]
@@ -303,16 +307,24 @@ def n_runs(camp: Campaign) -> int:
     return n_grid * camp.samples * len(camp.controllers) * len(camp.profiles)
 
 
+def _given(v: _T | None, ax: SampleAxis, name: str) -> _T:
+    """A parameter of a sample axis (load_campaign has refused an axis without it)."""
+    if v is None:
+        raise ValueError(f"sample axis {ax.key}: dist = {ax.dist!r} without {name}")
+    return v
+
+
 def _draw(ax: SampleAxis, rng: np.random.Generator) -> Any:
     n = ax.size
     if ax.dist == "uniform":
-        v = rng.uniform(ax.low, ax.high, n)
+        v = rng.uniform(_given(ax.low, ax, "low"), _given(ax.high, ax, "high"), n)
     elif ax.dist == "loguniform":
-        v = np.exp(rng.uniform(math.log(ax.low), math.log(ax.high), n))
+        v = np.exp(rng.uniform(math.log(_given(ax.low, ax, "low")), math.log(_given(ax.high, ax, "high")), n))
     elif ax.dist == "normal":
-        v = rng.normal(ax.mean, ax.std, n)
+        v = rng.normal(_given(ax.mean, ax, "mean"), _given(ax.std, ax, "std"), n)
     else:
-        picks = [ax.values[int(i)] for i in rng.integers(0, len(ax.values), n)]
+        choices = _given(ax.values, ax, "values")
+        picks = [choices[int(i)] for i in rng.integers(0, len(choices), n)]
         return picks[0] if n == 1 else picks
     vals = [float(x) for x in v]
     return vals[0] if n == 1 else vals

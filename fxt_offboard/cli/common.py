@@ -11,6 +11,7 @@ import textwrap
 import time
 from dataclasses import replace
 from pathlib import Path
+from typing import overload
 
 from fxt_offboard.base.config import ConfigError
 from fxt_offboard.control.controllers import CONTROLLERS
@@ -60,6 +61,10 @@ def _why(exc: OSError) -> str:
     return exc.strerror or str(exc)
 
 
+@overload
+def output_dir(path: Path, option: str) -> Path: ...
+@overload
+def output_dir(path: Path | None, option: str) -> Path | None: ...
 def output_dir(path: Path | None, option: str) -> Path | None:
     """A folder a command will write into: created now (with its parents), so that a path that cannot
     be one fails before any work, in one line."""
@@ -77,6 +82,10 @@ def output_dir(path: Path | None, option: str) -> Path | None:
     return p
 
 
+@overload
+def output_file(path: Path, option: str) -> Path: ...
+@overload
+def output_file(path: Path | None, option: str) -> Path | None: ...
 def output_file(path: Path | None, option: str) -> Path | None:
     """A file a command will write: its folder created now and checked writable; not a folder itself."""
     if path is None:

@@ -137,6 +137,9 @@ def _our_flight(args: argparse.Namespace, contents: TlogContents, path: Path) ->
         print(f"(no flight record: {exc})")
         return None, f"no flight record: {exc}"
     mission = _mission_for(args, flog.meta.mission)
+    if mission is None:
+        print(f"(mission {flog.meta.mission!r} is not a bundled one: metrics over the default windows of\n"
+              f" docs/design.md §12; --mission FILE scores the flight over its own)")
     m = compute_metrics(flog, mission.metrics if mission is not None else MetricWindows())
     res = Results({flog.meta.controller: m}, {flog.meta.controller: flog}, mission, flog.meta.profile,
                   meta={"mission": flog.meta.mission, "source": str(path)})

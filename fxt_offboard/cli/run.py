@@ -27,7 +27,7 @@ from fxt_offboard.cli.common import (
     signing_key,
 )
 from fxt_offboard.cli.fly import add_flight_options
-from fxt_offboard.mavlink.linkfault import FaultRelay, LinkFaults
+from fxt_offboard.mavlink.linkfault import FaultRelay, LinkFaults, RelayStats
 from fxt_offboard.mavlink.transport import free_udp_ports
 from fxt_offboard.offboard.pilot import TAKEN_OVER_EXIT
 
@@ -150,7 +150,7 @@ class RunResult:
     tlog: Path
     wall_time: float
     sitl_returncode: int | None
-    relay: object | None = None  # RelayStats when a fault injector sat between the two
+    relay: RelayStats | None = None  # when a fault injector sat between the two
     ulogs: list[Path] = field(default_factory=list)  # the SITL's flight logs, next to the tlog
 
 

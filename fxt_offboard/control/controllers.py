@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -41,6 +42,7 @@ __all__ = [
     "Command",
     "ControllerStatus",
     "CascadeController",
+    "Controller",
     "make_controller",
     "controller_params",
 ]
@@ -263,6 +265,25 @@ def status_from(out: np.ndarray) -> ControllerStatus:
         _v3(out, C.OUT_EULER_CMD), _v3(out, C.OUT_EULER_DES), _v3(out, C.OUT_EULER_DES_RATE), _v3(out, C.OUT_VEL_DES),
         _v3(out, C.OUT_D_HAT_T), _v3(out, C.OUT_D_HAT_R), _v3(out, C.OUT_TRANS_MODEL), _v3(out, C.OUT_ROT_MODEL),
         _v3(out, C.OUT_H_HAT_T), _v3(out, C.OUT_H_HAT_R), bool(out[C.OUT_TILT_LIMITED] != 0.0))
+
+
+class Controller(Protocol):
+    """What the simulator, the offboard and the rerun read of a controller: a built-in
+    :class:`CascadeController` or one's own behind :class:`~fxt_offboard.control.registry.ExternalController`."""
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def profile(self) -> Profile: ...  # the gains it was built with
+    @property
+    def t_ob_bound(self) -> float | None: ...  # the observer's fixed-time bound (3.21) [s]; None: none
+    @property
+    def invalid_ticks(self) -> int: ...
+    @property
+    def status(self) -> ControllerStatus: ...
+
+    def reset(self) -> None: ...
+    def step(self, t: float, state: VehicleState, ref: Reference, dt: float) -> Command: ...
 
 
 def make_controller(name: str, airframe: Airframe, profile: Profile) -> CascadeController | ExternalController:

@@ -12,6 +12,7 @@ deviation Dn of docs/design.md §15.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -161,7 +162,7 @@ def bundled_profiles() -> list[str]:
     return sorted(p.name[:-5] for p in d.iterdir() if p.name.endswith(".toml"))
 
 
-def profile_path(name_or_path: str | Path) -> Path:
+def profile_path(name_or_path: str | os.PathLike[str]) -> Path:
     """The file behind a bundled profile name (``paper``, ``recommended``) or a TOML path."""
     s = str(name_or_path)
     if s.endswith(".toml"):
@@ -171,7 +172,7 @@ def profile_path(name_or_path: str | Path) -> Path:
     raise ConfigError("", "profile", f"one of {bundled_profiles()} or a .toml path", s)
 
 
-def load_profile(name_or_path: str | Path) -> Profile:
+def load_profile(name_or_path: str | os.PathLike[str]) -> Profile:
     """A bundled profile by name (``paper``, ``recommended``) or a TOML file by path."""
     path = profile_path(name_or_path)
     return from_table(Profile, load_toml(path), str(path))

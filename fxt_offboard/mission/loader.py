@@ -5,6 +5,7 @@ dotted key and what was expected."""
 from __future__ import annotations
 
 import dataclasses
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -72,7 +73,7 @@ def bundled_missions() -> list[str]:
     return sorted(p.stem for p in d.glob("*.toml")) if d.is_dir() else []
 
 
-def _resolve_mission_path(path: str | Path) -> Path:
+def _resolve_mission_path(path: str | os.PathLike[str]) -> Path:
     p = Path(path)
     if not p.exists() and p.suffix == "" and p.parent == Path(".") and str(p) in bundled_missions():
         return missions_dir() / f"{p}.toml"
@@ -153,7 +154,7 @@ def _load_scenario(doc: Mapping[str, Any], source: str) -> Scenario:
                     disturbances=specs, sensors=sensors)
 
 
-def load_mission(path: str | Path) -> Mission:
+def load_mission(path: str | os.PathLike[str]) -> Mission:
     """Load and validate a mission file.
 
     ``path`` is a TOML file, or the bare name of a shipped mission (``"paper_steps"``, see

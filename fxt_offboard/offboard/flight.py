@@ -26,7 +26,7 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mavlink
 
-from fxt_offboard.control.controllers import CascadeController, Reference, make_controller
+from fxt_offboard.control.controllers import Controller, Reference, make_controller
 from fxt_offboard.control.gains import Profile
 from fxt_offboard.mavlink.codec import FastMessage
 from fxt_offboard.mavlink.layouts import (
@@ -108,7 +108,7 @@ class FlightOutcome:
     ticks: int = 0
     t_end: float = 0.0
     invalid_ticks: int = 0
-    periods: list = field(default_factory=list)  # wall-clock tick periods (real-time mode) [s]
+    periods: list[float] = field(default_factory=list)  # wall-clock tick periods (real-time mode) [s]
     bad_frames: int = 0  # frames received with a bad CRC or unparseable
     unsigned_rejected: int = 0  # frames refused for a missing or wrong signature
     taken_over: bool = False  # someone else took the vehicle out of OFFBOARD (reason says who)
@@ -120,7 +120,7 @@ class FlightOutcome:
 class OffboardFlight:
     """One mission flown by one controller through an :class:`OffboardClient`."""
 
-    def __init__(self, mission: Mission, controller: CascadeController, client: OffboardClient,
+    def __init__(self, mission: Mission, controller: Controller, client: OffboardClient,
                  options: FlyOptions = FlyOptions(), profile_name: str = "", progress=None,
                  should_stop: Callable[[], bool] | None = None):
         self.mission = mission
@@ -135,9 +135,10 @@ class OffboardFlight:
         self.thrust_max = af.thrust_max
         self.phase = Phase.STREAM
         self.ticks = 0
-        self._cmd_sent_t: float | None = None
+        self._cmd_sent_t = 0.0  # when the pending mode or arm command was sent [s] (set before it is read)
         self._tries = 0
-        self._t_land: float | None = None
+        self._t_land = 0.0  # when the land command was sent [s] (set on entering LAND)
+        self.periods: list[float] = []  # wall-clock tick periods of the real-time loop [s]
         self.land_requested = False
         self.pilot = PilotWatch()
         self.guard = StateGuard(options.state_hold_s, options.state_timeout_s)
@@ -276,10 +277,11 @@ class OffboardFlight:
         ref_pos, ref_vel, yaw, yaw_rate = self.mission.reference(t)
         ref = Reference(ref_pos, ref_vel, yaw, yaw_rate)
         pred = self.predictor
-        if pred is not None and self.client.rtt is not None and self.client.odometry_wall is not None:
+        c = self.client
+        rtt, od_wall = (c.rtt, c.odometry_wall) if pred is not None else (None, None)
+        if pred is not None and rtt is not None and od_wall is not None:
             # the command meets the vehicle one round trip after the state left it (plus its age here)
-            c = self.client
-            t_apply = t + (c.clock.now() - c.odometry_wall) + c.rtt
+            t_apply = t + (c.clock.now() - od_wall) + rtt
             if pred.rate_loop is not None:
                 t_apply += 0.5 * self.mission.control_dt  # the autopilot takes it up at its next tick
             state_c = pred.predict(state, t, t_apply)
@@ -322,7 +324,7 @@ class OffboardFlight:
     def _outcome(self, completed: bool, reason: str, taken_over: bool = False) -> FlightOutcome:
         c = self.client
         return FlightOutcome(completed, reason, self.ticks, self._t_last, self.ctrl.invalid_ticks,
-                             getattr(self, "periods", []), c.bad_frames, c.unsigned_rejected, taken_over,
+                             self.periods, c.bad_frames, c.unsigned_rejected, taken_over,
                              self.guard.stale_holds, self.guard.skipped_ticks)
 
     _t_last = 0.0

@@ -31,7 +31,7 @@ def fly_group(pp, dist, cp, cs, x, ref_t, ref_v, noise, noisy, hist, d, dt, h, s
 
 def available_threads() -> int:
     """The threads a group may use (numba's pool: the machine's cores unless NUMBA_NUM_THREADS says less)."""
-    return numba.config.NUMBA_NUM_THREADS
+    return int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]  # set from the environment at import
 
 
 @contextmanager

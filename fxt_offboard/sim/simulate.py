@@ -100,12 +100,11 @@ def simulate(
     ctrl = controller if not isinstance(controller, str) else make_controller(controller, af, profile)
     ctrl.reset()
     fa = flight_arrays(mission)
-    builtin = type(ctrl) is CascadeController
-    if engine == "compiled" and not builtin:
+    if engine == "compiled" and type(ctrl) is not CascadeController:
         raise ValueError(f"controller {ctrl.name!r} is not built in: only the stepwise engine can fly it")
     rows = np.empty((fa.n_ticks, E.LOG_WIDTH))
     wall0 = time.perf_counter()
-    if builtin and engine != "stepwise":
+    if type(ctrl) is CascadeController and engine != "stepwise":
         flown = _fly_compiled(ctrl, fa, rows, progress)
     else:
         flown = _fly_stepwise(ctrl, fa, rows, progress)

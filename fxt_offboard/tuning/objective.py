@@ -63,7 +63,7 @@ def run_cost(row: Mapping[str, Any]) -> float:
     """One run's cost from its campaign row (see the module docstring)."""
     if run_failed(row):
         return FAILURE_COST
-    rmse = sum(_finite(row, k) for k in RMSE_AXES) / len(RMSE_AXES)
+    rmse = sum(_finite(row, k) or 0.0 for k in RMSE_AXES) / len(RMSE_AXES)  # (all finite: not failed)
     return rmse + SAT_WEIGHT * (_finite(row, "effort_saturation_frac") or 0.0)
 
 
@@ -73,7 +73,7 @@ def objective(rows: Sequence[Mapping[str, Any]]) -> Objective:
         raise ValueError("no runs to score")
     ok = [r for r in rows if not run_failed(r)]
     value = sum(run_cost(r) for r in rows) / len(rows)
-    axes = {k: (sum(_finite(r, k) for r in ok) / len(ok) if ok else math.nan) for k in RMSE_AXES}
+    axes = {k: (sum(_finite(r, k) or 0.0 for r in ok) / len(ok) if ok else math.nan) for k in RMSE_AXES}
     rmse = sum(axes.values()) / len(axes) if ok else math.nan
     sat = sum(_finite(r, "effort_saturation_frac") or 0.0 for r in ok) / len(ok) if ok else math.nan
     return Objective(value, len(rows), len(rows) - len(ok), rmse, axes, sat)

@@ -7,10 +7,16 @@ from __future__ import annotations
 
 import logging
 import warnings
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import optuna
 from optuna.trial import TrialState
+
+if TYPE_CHECKING:  # (matplotlib is imported when the plots are drawn, not with the module)
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 __all__ = ["export_plots"]
 
@@ -24,7 +30,7 @@ def export_plots(study: optuna.Study, out: Path) -> list[Path]:
 
     out = Path(out)
     complete = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-    figures = [("history.png", ovm.plot_optimization_history)]
+    figures: list[tuple[str, Callable[[optuna.Study], Axes]]] = [("history.png", ovm.plot_optimization_history)]
     if len(complete) >= 2:
         figures.append(("importances.png", ovm.plot_param_importances))
     else:
@@ -36,7 +42,7 @@ def export_plots(study: optuna.Study, out: Path) -> list[Path]:
             ax = plot(study)
         if name == "history.png":
             ax.set_yscale("log")  # failed runs cost far more than flown ones
-        fig = ax.figure
+        fig = cast("Figure", ax.figure)  # (optuna draws on a figure of its own: never a subfigure)
         fig.set_size_inches(9, 5.5)
         fig.tight_layout()
         fig.savefig(out / name, dpi=110)

@@ -22,7 +22,7 @@ from fxt_offboard.campaign.spec import Campaign
 from fxt_offboard.control.gains import Profile
 from fxt_offboard.tuning.objective import score, submit
 from fxt_offboard.tuning.profile_file import rounded
-from fxt_offboard.tuning.study import TuneConfig, campaign_sha256
+from fxt_offboard.tuning.study import TuneConfig, campaign_sha256, trial_value
 
 __all__ = ["Candidate", "Selection", "top_trials", "select_on"]
 
@@ -89,7 +89,7 @@ def select_on(client: Client, cfg: TuneConfig, trials: list[optuna.trial.FrozenT
     cands = []
     for t, futures in flights:
         o, _ = score(futures)
-        cands.append(Candidate(t.number, float(t.value), o.value, o.failures, o.runs))
+        cands.append(Candidate(t.number, trial_value(t), o.value, o.failures, o.runs))
     chosen = min(cands, key=lambda c: (c.value, c.train_value))
     trial = next(t for t in trials if t.number == chosen.trial)
     return trial, Selection(validation, campaign_sha256(validation), tuple(cands), chosen)

@@ -215,9 +215,16 @@ def _finish(study: optuna.Study, p: _Pending, pruned: bool) -> tuple[str, float]
     return "complete", obj.value
 
 
+def trial_value(trial: optuna.trial.FrozenTrial) -> float:
+    """A complete trial's objective (optuna's value is None only for a trial not complete)."""
+    if trial.value is None:
+        raise ValueError(f"trial {trial.number} ({trial.state.name}) has no objective value")
+    return float(trial.value)
+
+
 def _best(study: optuna.Study) -> float | None:
     done = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-    return min((t.value for t in done), default=None)
+    return min((trial_value(t) for t in done), default=None)
 
 
 def run_study(cfg: TuneConfig, client: Client, study: optuna.Study | None = None,
@@ -229,7 +236,9 @@ def run_study(cfg: TuneConfig, client: Client, study: optuna.Study | None = None
     done0 = finished_trials(study)
     todo = max(0, cfg.trials - done0)
     n_flight = cfg.in_flight or (sum(client.nthreads().values()) + 1)
-    ac, owner, pending = as_completed(), {}, {}
+    ac = as_completed()
+    owner: dict[str, int] = {}  # future key -> trial number
+    pending: dict[int, _Pending] = {}  # trial number -> its flights
     t0, asked, flown = time.perf_counter(), 0, 0
     with Heartbeat(_storage(cfg.storage), study) as hb:
         try:

@@ -23,7 +23,7 @@ from fxt_offboard.tuning.objective import FAILURE_COST, SAT_WEIGHT, Objective, e
 from fxt_offboard.tuning.plots import export_plots
 from fxt_offboard.tuning.profile_file import package_versions, rounded, tuned_profile, write_profile
 from fxt_offboard.tuning.select import Selection, select_on, top_trials
-from fxt_offboard.tuning.study import TrialReport, TuneConfig, campaign_sha256, open_study, run_study
+from fxt_offboard.tuning.study import TrialReport, TuneConfig, campaign_sha256, open_study, run_study, trial_value
 
 __all__ = ["tune", "TuneOutcome", "TRIALS"]
 
@@ -102,4 +102,4 @@ def tune(cfg: TuneConfig, out: Path, scheduler: str | None = None, workers: int 
     files = (path, _trials_json(study, out / TRIALS), *export_plots(study, out))
     if sel is not None:
         files += (_write_json(sel.as_dict(), out / VALIDATION),)
-    return TuneOutcome(path, obj, best.number, float(best.value), res.finished, res.flown, res.wall_s, files, sel)
+    return TuneOutcome(path, obj, best.number, trial_value(best), res.finished, res.flown, res.wall_s, files, sel)

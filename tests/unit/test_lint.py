@@ -34,3 +34,11 @@ def test_mypy_finds_nothing(tmp_path):
                        text=True, timeout=540)
     assert r.returncode == 0, r.stdout[-4000:] + r.stderr[-2000:]
     assert "Success: no issues found" in r.stdout
+
+
+def test_the_commit_hook_runs_the_same_linters():
+    # .pre-commit-config.yaml: local hooks running the two commands above, from the project's venv
+    text = (REPO / ".pre-commit-config.yaml").read_text()
+    entries = [line.split(":", 1)[1].strip() for line in text.splitlines() if line.strip().startswith("entry:")]
+    assert entries == ["ruff check --force-exclude", "mypy"]
+    assert text.count("language: system") == 2 and "pass_filenames: false" in text

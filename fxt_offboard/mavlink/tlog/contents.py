@@ -104,7 +104,7 @@ def _wire_dtype(cls: type[Any]) -> np.dtype:
         else:
             fields.append((name, codes[code], (k,)))
     dt = np.dtype(fields)
-    if dt.itemsize != cls.unpacker.size:  # pragma: no cover
+    if dt.itemsize != cls.unpacker.size:  # pragma: no cover (an invariant of the generated dialect)
         raise RuntimeError(f"{cls.msgname}: dtype size {dt.itemsize} != payload size {cls.unpacker.size}")
     return dt
 

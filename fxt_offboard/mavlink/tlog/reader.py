@@ -71,7 +71,12 @@ class TlogReader:
     def read(self) -> TlogContents:
         """Index the whole log. Never raises on malformed content (only on I/O errors)."""
         t0 = time.perf_counter()
-        data = self._data if self._data is not None else self.path.read_bytes()  # type: ignore[union-attr]
+        if self._data is not None:
+            data = self._data
+        elif self.path is not None:
+            data = self.path.read_bytes()
+        else:  # (the constructor sets one of the two)
+            raise ValueError("a tlog reader with neither bytes nor a path")
         self._d = data
         self._n = len(data)
         self._stats = TlogStats(bytes_total=len(data))

@@ -136,7 +136,7 @@ def write_flight(path: Path, tr: dict[str, np.ndarray], *, meta: FlightMeta = ME
 
         def put(msg: object, mav: mavlink2.MAVLink) -> None:
             nonlocal wall
-            w.write(msg.pack(mav), wall)  # type: ignore[attr-defined]
+            w.write(msg.pack(mav), wall)  # type: ignore[attr-defined]  # msg: any generated message
             wall += 7
 
         put(mavlink2.MAVLink_heartbeat_message(2, 12, 1, 0, 3, 3), ap)
@@ -431,7 +431,7 @@ def test_fxt_layout_fits_debug_float_array_and_round_trips() -> None:
     assert len(data) == DFA_LEN and all(math.isnan(v) for v in data[FXT_SIZE:])
     assert msg.name == FXT_ARRAY_NAME and msg.array_id == FXT_ARRAY_ID
     assert set(back) == {name for name, _ in FXT_LAYOUT}
-    assert all(math.isnan(v) for v in back["torque"])  # type: ignore[union-attr]
+    assert all(math.isnan(v) for v in back["torque"])  # type: ignore[union-attr]  # torque: a vector signal
     for name, v in values.items():
         assert back[name] == v, name
     assert all(math.isnan(v) for v in pack_internals({}))  # a controller with no signals: all NaN

@@ -363,3 +363,17 @@ def test_observer_convergence_is_judged_until_the_next_event():
     assert rot["convergence_s_bands"]["10"]["roll"] == pytest.approx(0.2 * math.log(g / 0.1), abs=2e-3)
     # and the translational observer (no estimate logged) is None
     assert compute_metrics(flog, windows())["observer"]["trans"] is None
+
+
+def test_the_default_windows_of_a_mission_not_at_hand_score_a_flight():
+    # Given a flight replayed without its mission (a mission file of the user's, not bundled): the
+    # [metrics] defaults, whose step_times (None) a loaded mission would have filled in
+    from fxt_offboard.mission import MetricWindows
+
+    pos = np.full((len(T), 3), 0.1)
+    flog = make_log(T, pos=pos)
+    # When it is scored with them
+    m = compute_metrics(flog, MetricWindows())
+    # Then it has its whole-run metrics from t = 2 s and no step metrics (none are known)
+    assert m["rmse"]["x"] == pytest.approx(0.1, rel=1e-12)
+    assert m["params"]["step_times"] == [] and m["steps"] == []

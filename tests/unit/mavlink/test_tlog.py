@@ -168,7 +168,7 @@ def test_idle_flusher_logic_without_sleeping(tmp_path: Path) -> None:
     w = TlogWriter(path, clock=FakeClock(), background=False)
     w.write(frame)
     assert path.stat().st_size == 0
-    tlog_writer._idle_flusher(weakref.ref(w), TwoTicks(), 0.5)  # type: ignore[arg-type]
+    tlog_writer._idle_flusher(weakref.ref(w), TwoTicks(), 0.5)  # type: ignore[arg-type]  # a stand-in event
     assert len(read_tlog(path)) == 1
     w.close()
 

@@ -303,7 +303,7 @@ def test_mission_is_frozen_and_revalidated_on_replace() -> None:
     m = load_mission(MISSIONS / "paper_steps.toml")
     # When mutated / Then it refuses; a replaced copy is validated like a loaded one
     with pytest.raises(dataclasses.FrozenInstanceError):
-        m.duration = 5.0  # type: ignore[misc]
+        m.duration = 5.0  # type: ignore[misc]  # the refused mutation is the point
     with pytest.raises(ConfigError, match=r"mission\.control_rate_hz"):
         dataclasses.replace(m, control_rate_hz=300.0)
     assert isinstance(dataclasses.replace(m, control_rate_hz=500.0), Mission)

@@ -6,7 +6,7 @@ from __future__ import annotations
 # every module that defines a core of the package, imported for its cores alone
 import fxt_offboard.analysis.batch
 import fxt_offboard.plant.dynamics
-import fxt_offboard.sim.simulate  # noqa: F401  # noqa: F401 -- imported for its cores (above)
+import fxt_offboard.sim.simulate  # noqa: F401 -- imported for its cores (above)
 from fxt_offboard.base.compiled import _NUMBA
 from fxt_offboard.sim.warm import CORES, ORDERS
 
