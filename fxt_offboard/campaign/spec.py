@@ -120,13 +120,15 @@ class Campaign:
 
     @property
     def digest(self) -> str:
-        """SHA-256 of the campaign's meaning (file text and resolved inputs): what ``--resume`` checks."""
-        h = hashlib.sha256(self.text.encode())
-        h.update(json.dumps([self.mission, list(self.profiles)]).encode())
+        """SHA-256 of the campaign's meaning: what ``--resume`` checks. The file's text, then each
+        input (mission, profiles) by its content when it is a file (where the folder holding them
+        lies does not change what they fly), by its name when it is a bundled one."""
+        parts = [self.text]
         for p in (self.mission, *self.profiles):
-            if p.endswith(".toml") and Path(p).is_file():
-                h.update(Path(p).read_bytes())
-        return h.hexdigest()
+            path = Path(p)
+            is_file = p.endswith(".toml") and path.is_file()
+            parts.append(f"sha256:{hashlib.sha256(path.read_bytes()).hexdigest()}" if is_file else p)
+        return hashlib.sha256(json.dumps(parts).encode()).hexdigest()
 
 
 @dataclass(frozen=True)

@@ -162,10 +162,10 @@ def load_mission_arg(args: argparse.Namespace) -> Mission:
 def check_lockstep_rates(mission: Mission, lockstep: bool) -> None:
     """In lockstep the offboard answers every tick of the autopilot's loop, so the two rates must
     be one (in real time each runs at its own, as with a real PX4)."""
-    if lockstep and mission.control_rate_hz != mission.autopilot_rate_hz:
+    if lockstep and mission.control_rate_hz != mission.autopilot_loop_rate_hz:
         raise UserError(f"lockstep: the offboard answers every autopilot tick, so control_rate_hz "
                         f"({mission.control_rate_hz:g} Hz) must equal autopilot_rate_hz "
-                        f"({mission.autopilot_rate_hz:g} Hz) in {mission.source}; or fly --realtime")
+                        f"({mission.autopilot_loop_rate_hz:g} Hz) in {mission.source}; or fly --realtime")
 
 
 def signing_key(args: argparse.Namespace) -> bytes | None:

@@ -15,7 +15,6 @@ from fxt_offboard.base.airframe import Airframe, bundled_airframes, load_airfram
 from fxt_offboard.base.config import ConfigError, check_keys, field, from_table, load_toml
 from fxt_offboard.mission.disturbance_specs import DISTURBANCE_KINDS, DisturbanceSpec
 from fxt_offboard.mission.mission import InitialState, MetricWindows, Mission, RefStep, Scenario, Sensors
-from fxt_offboard.plant.vehicle_config import DEFAULT_LOOP_RATE_HZ
 
 __all__ = ["load_mission", "bundled_missions", "missions_dir"]
 
@@ -53,8 +52,8 @@ class _MissionHeader:
     control_rate_hz: float = field(unit="Hz", gt=0.0, max=_RATE_LIM)
     airframe: str = field(doc="bundled airframe name or .toml path relative to the mission file")
     description: str = field("", doc="free text")
-    autopilot_rate_hz: float = field(DEFAULT_LOOP_RATE_HZ, unit="Hz", gt=0.0, max=_RATE_LIM,
-                                     doc="the SITL autopilot's own loop rate")
+    autopilot_rate_hz: float | None = field(None, unit="Hz", gt=0.0, max=_RATE_LIM,
+                                            doc="the SITL autopilot's own loop rate (unset: the control rate)")
 
 
 

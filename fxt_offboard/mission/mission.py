@@ -9,7 +9,7 @@ y left, z up (FLU), SI throughout; angles are in degrees only where the key name
 (``_deg_s`` for rates). Layout::
 
     [mission]            name, description (optional), duration, plant_rate_hz, control_rate_hz, airframe,
-                         autopilot_rate_hz (optional: the SITL's own loop rate, 250 Hz)
+                         autopilot_rate_hz (optional: the SITL's own loop rate; the control rate if unset)
     [initial]            pos_enu, vel_enu, euler_deg, omega_flu, rotor_omega (all but pos_enu optional)
     [[reference.step]]   t, pos_enu, yaw_deg, vel_enu (optional), yaw_rate_deg_s (optional)
     [scenario]           inertia_scale, mass_scale, motor_lag
@@ -35,7 +35,7 @@ from fxt_offboard.base.airframe import Airframe
 from fxt_offboard.base.config import ConfigError, field
 from fxt_offboard.mission.disturbance_specs import DisturbanceSpec
 from fxt_offboard.plant.disturbances import Composite, Disturbance
-from fxt_offboard.plant.vehicle_config import DEFAULT_LOOP_RATE_HZ, InitialState, Sensors, VehicleConfig
+from fxt_offboard.plant.vehicle_config import InitialState, Sensors, VehicleConfig
 
 __all__ = ["Mission", "InitialState", "RefStep", "Scenario", "Sensors", "MetricWindows", "Reference"]
 
@@ -122,7 +122,7 @@ class Mission:
     scenario: Scenario = Scenario()
     metrics: MetricWindows = MetricWindows()
     description: str = ""
-    autopilot_rate_hz: float = DEFAULT_LOOP_RATE_HZ
+    autopilot_rate_hz: float | None = None
     _times: tuple[float, ...] = dataclasses.field(init=False, repr=False, compare=False)
     _refs: tuple[Reference, ...] = dataclasses.field(init=False, repr=False, compare=False)
 
@@ -168,6 +168,12 @@ class Mission:
         return np.array(self._times, dtype=float), rows
 
     @property
+    def autopilot_loop_rate_hz(self) -> float:
+        """The SITL autopilot's own loop rate [Hz]: ``autopilot_rate_hz``, or the control rate when the
+        mission leaves it unset (so that a lockstep offboard answers every tick of the autopilot)."""
+        return self.control_rate_hz if self.autopilot_rate_hz is None else self.autopilot_rate_hz
+
+    @property
     def vehicle(self) -> VehicleConfig:
         """The vehicle this mission flies: its airframe, initial state, scenario, sensors, plant rate
         and the SITL autopilot's own loop rate (``autopilot_rate_hz``); what the SITL is configured
@@ -175,7 +181,7 @@ class Mission:
         the metrics read."""
         sc = self.scenario
         return VehicleConfig(name=self.name, airframe=self.airframe, initial=self.initial,
-                             plant_rate_hz=self.plant_rate_hz, loop_rate_hz=self.autopilot_rate_hz,
+                             plant_rate_hz=self.plant_rate_hz, loop_rate_hz=self.autopilot_loop_rate_hz,
                              inertia_scale=sc.inertia_scale, mass_scale=sc.mass_scale, motor_lag=sc.motor_lag,
                              disturbance=self.build_disturbance(), sensors=sc.sensors)
 
@@ -195,10 +201,11 @@ class Mission:
             raise self._fail("mission.duration", "a finite number > 0 [s]", self.duration)
         for key in ("plant_rate_hz", "control_rate_hz", "autopilot_rate_hz"):
             rate = getattr(self, key)
-            if not (math.isfinite(rate) and rate > 0.0):
+            if rate is not None and not (math.isfinite(rate) and rate > 0.0):
                 raise self._fail(f"mission.{key}", "a finite number > 0 [Hz]", rate)
         for key in ("control_rate_hz", "autopilot_rate_hz"):
-            self._validate_tick_rate(key, getattr(self, key))
+            if getattr(self, key) is not None:
+                self._validate_tick_rate(key, getattr(self, key))
         self._validate_initial()
         self._validate_steps()
         self._validate_scenario()

@@ -283,7 +283,7 @@ class OffboardFlight:
             # the command meets the vehicle one round trip after the state left it (plus its age here)
             t_apply = t + (c.clock.now() - od_wall) + rtt
             if pred.rate_loop is not None:
-                t_apply += 0.5 * self.mission.control_dt  # the autopilot takes it up at its next tick
+                t_apply += 0.5 / self.mission.autopilot_loop_rate_hz  # taken up at the autopilot's next tick
             state_c = pred.predict(state, t, t_apply)
             rp, rv, ry, ryr = self.mission.reference(t_apply)
             cmd = self.ctrl.step(t_apply, state_c, Reference(rp, rv, ry, ryr), self.mission.control_dt)

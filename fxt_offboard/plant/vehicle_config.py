@@ -54,7 +54,7 @@ class InitialState:
 class Sensors:
     """What the controller measures (docs/design.md §2.4): Gaussian noise on position, velocity,
     attitude and body rates (one standard deviation per quantity, every axis alike, from a seeded
-    stream) and a measurement delay (rounded to whole control periods). All off by default."""
+    stream) and a measurement delay (rounded to the nearest whole loop period). All off by default."""
 
     pos_noise_m: float = field(0.0, unit="m", min=0.0, max=10.0)
     vel_noise_m_s: float = field(0.0, unit="m/s", min=0.0, max=10.0)

@@ -1,7 +1,7 @@
 """The simulated vehicle behind the autopilot face: plant + the autopilot's inner stack (PX4-like
 body-rate loop, position/attitude cascade, mixer) + a ground. Pure: no sockets, no clocks, no MAVLink.
 
-The autopilot decides *what* to fly (a :class:`VehicleCommand` per control period); the vehicle
+The autopilot decides *what* to fly (a :class:`VehicleCommand` per loop period); the vehicle
 flies it: direct rotor speeds are held over the period (exactly as the in-process simulation does),
 rate and attitude setpoints go through the rate loop at the plant rate.
 

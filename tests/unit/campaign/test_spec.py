@@ -12,6 +12,7 @@ import pytest
 
 from fxt_offboard.base.config import ConfigError
 from fxt_offboard.campaign.spec import batches, expand, load_campaign, n_runs
+from fxt_offboard.mission import load_mission
 
 BASE = """
 [campaign]
@@ -96,3 +97,21 @@ def test_bad_files_and_values_are_one_line_and_exit_2(tmp_path):
     r = subprocess.run([sys.executable, "-m", "fxt_offboard.cli", "campaign", str(bad)], capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "bad.toml" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_the_digest_follows_what_the_inputs_fly_not_where_they_lie(tmp_path):
+    # Given a campaign flying a mission file beside it, and a copy of both in another folder
+    mission_text = Path(load_mission("step_z").source).read_text()
+    text = BASE.replace('mission = "step_z"', 'mission = "m.toml"')
+    here, there = tmp_path / "here", tmp_path / "there" / "deeper"
+    for d in (here, there):
+        d.mkdir(parents=True)
+        (d / "m.toml").write_text(mission_text)
+    first, moved = _load(here, text), _load(there, text)
+    # When each digest is taken, Then the two agree (a folder moved can still be resumed)
+    assert first.mission != moved.mission and first.digest == moved.digest
+    # and a change to what the mission flies changes it
+    (there / "m.toml").write_text(mission_text.replace("duration = ", "duration = 1", 1))
+    assert _load(there, text).digest != first.digest
+    # as does a change to the campaign file itself
+    assert _load(here, text.replace("seed = 9", "seed = 10")).digest != first.digest

@@ -12,6 +12,7 @@ import pytest
 from pymavlink.dialects.v20 import common as M
 
 from fxt_offboard.base.clock import FakeClock
+from fxt_offboard.cli.common import check_lockstep_rates
 from fxt_offboard.cli.main import main
 from fxt_offboard.mavlink.transport import MemoryPipe
 from fxt_offboard.mission import load_mission
@@ -37,7 +38,7 @@ def test_a_mission_names_the_vehicle_it_flies():
     # Then it carries the mission's airframe, scenario, sensors, initial state and rates
     assert v.airframe == m.airframe and v.initial == m.initial and v.sensors == m.scenario.sensors
     assert (v.inertia_scale, v.mass_scale, v.motor_lag) == (1.3, 1.0, 0.0)
-    assert v.plant_rate_hz == 1000.0 and v.loop_rate_hz == DEFAULT_LOOP_RATE_HZ == 250.0
+    assert m.autopilot_rate_hz is None and v.plant_rate_hz == 1000.0 and v.loop_rate_hz == m.control_rate_hz == 250.0
     # and the in-process simulator flies the same plant from it
     plant = v.build_plant()
     fa = flight_arrays(m)
@@ -86,6 +87,26 @@ def test_a_lockstep_flight_with_two_rates_is_refused_in_one_line(tmp_path, capsy
         # Then each refuses it in one line naming both rates and exits 2, before any flight
         assert rc == 2 and len(err) == 1, err
         assert "250 Hz" in err[0] and "500 Hz" in err[0] and "--realtime" in err[0]
+
+
+def test_a_mission_without_an_autopilot_rate_ticks_the_sitl_at_its_control_rate(tmp_path):
+    # Given a mission at 200 Hz plant and 100 Hz control that names no autopilot rate (the rates of
+    # a mission written before the SITL had a loop rate of its own; 250 Hz divides neither)
+    src = Path(load_mission("hover").source).read_text()
+    text = src.replace("plant_rate_hz = 1000.0", "plant_rate_hz = 200.0").replace(
+        "control_rate_hz = 250.0", "control_rate_hz = 100.0")
+    assert "plant_rate_hz = 200.0" in text and "control_rate_hz = 100.0" in text
+    path = tmp_path / "slow_rates.toml"
+    path.write_text(text)
+    # When it is loaded
+    m = load_mission(path)
+    # Then it loads, its vehicle's autopilot loop runs at the control rate (not the SITL's own
+    # 250 Hz default), and a lockstep flight of it is accepted
+    assert m.autopilot_rate_hz is None and m.vehicle.loop_rate_hz == 100.0 != DEFAULT_LOOP_RATE_HZ
+    check_lockstep_rates(m, lockstep=True)
+    # and the SITL serving it ticks at 100 Hz
+    srv, _ = _served(m.vehicle, 1.0)
+    assert srv.stats.ticks == 100
 
 
 def test_an_autopilot_rate_that_does_not_divide_the_plant_rate_is_named(tmp_path):
