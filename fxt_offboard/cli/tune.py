@@ -34,7 +34,7 @@ def add_parser(sub) -> None:
     s.add_argument("--validate", metavar="CAMPAIGN",
                    help="write the best of the --top trials on this validation campaign (a file or a bundled name) "
                         "instead of the best trial")
-    s.add_argument("--top", type=int, default=10, metavar="K", help="trials flown on --validate (default 10)")
+    s.add_argument("--top", type=int, default=10, metavar="K", help="trials flown on --validate")
     s.add_argument("--trials", type=int, default=200, metavar="N", help="finished trials the study should hold")
     s.add_argument("--storage", default="sqlite:///tune.db", metavar="URL", help="study database (SQLAlchemy URL)")
     s.add_argument("--study", metavar="NAME", help="study name (default: CONTROLLER-CAMPAIGN)")

@@ -40,8 +40,8 @@ def export_plots(study: optuna.Study, out: Path) -> list[Path]:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             ax = plot(study)
-        if name == "history.png":
-            ax.set_yscale("log")  # failed runs cost far more than flown ones
+        if name == "history.png" and complete and all((t.value or 0.0) > 0.0 for t in complete):
+            ax.set_yscale("log")  # failed runs cost far more than flown ones (a log needs values > 0)
         fig = cast("Figure", ax.figure)  # (optuna draws on a figure of its own: never a subfigure)
         fig.set_size_inches(9, 5.5)
         fig.tight_layout()

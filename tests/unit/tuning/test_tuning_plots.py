@@ -1,0 +1,29 @@
+"""The study's figures (fxt_offboard/tuning/plots.py): written for any study, a log axis only where
+every value can be drawn on one."""
+
+from __future__ import annotations
+
+import warnings
+
+import optuna
+import pytest
+
+from fxt_offboard.tuning.plots import export_plots
+
+pytestmark = pytest.mark.timeout(120)
+
+
+@pytest.mark.parametrize("values", [[0.0, 0.0], [0.5, 0.01]])
+def test_the_history_is_drawn_without_a_warning_whatever_the_values(tmp_path, values):
+    # Given a study of two complete trials (all at zero: a mission flown without error)
+    study = optuna.create_study()
+    for v in values:
+        study.add_trial(optuna.trial.create_trial(params={"x": v}, distributions={
+            "x": optuna.distributions.FloatDistribution(0.0, 1.0)}, value=v))
+    # When its figures are written, Then matplotlib has nothing to warn about the axes
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message="Data has no positive values")
+        written = export_plots(study, tmp_path)
+    # and both figures are there
+    assert sorted(p.name for p in written) == ["history.png", "importances.png"]
+    assert all(p.stat().st_size > 1000 for p in written)
