@@ -26,8 +26,9 @@ from pathlib import Path
 from fxt_offboard.base.compiled import jitable
 from fxt_offboard.base.config import ConfigError, field, from_table, load_toml
 
-__all__ = ["Airframe", "load_airframe", "bundled_airframes", "RotorLayout", "PLUS", "LAYOUTS", "rotor_wrench",
-           "spin_sum", "ROLL_POS", "ROLL_NEG", "PITCH_POS", "PITCH_NEG", "CW_A", "CW_B", "CCW_A", "CCW_B"]
+__all__ = ["Airframe", "load_airframe", "airframe_path", "bundled_airframes", "RotorLayout", "PLUS", "LAYOUTS",
+           "rotor_wrench", "spin_sum", "ROLL_POS", "ROLL_NEG", "PITCH_POS", "PITCH_NEG", "CW_A", "CW_B", "CCW_A",
+           "CCW_B"]
 
 
 @dataclass(frozen=True)
@@ -160,18 +161,21 @@ def bundled_airframes() -> list[str]:
     return sorted(p.name[:-5] for p in d.iterdir() if p.name.endswith(".toml"))
 
 
-def load_airframe(name_or_path: str | os.PathLike[str], base_dir: Path | None = None) -> Airframe:
-    """Load a bundled airframe by name (``paper_quad``) or a TOML file by path.
-
-    Relative paths are resolved against ``base_dir`` (the mission file's folder) first.
-    """
+def airframe_path(name_or_path: str | os.PathLike[str], base_dir: Path | None = None) -> Path:
+    """The file behind a bundled airframe name (``paper_quad``) or a TOML path; relative paths are
+    resolved against ``base_dir`` (the mission file's folder) first."""
     s = str(name_or_path)
     if not s.endswith(".toml"):
         if s not in bundled_airframes():
             raise ConfigError("", "airframe", f"a bundled airframe {bundled_airframes()} or a .toml path", s)
-        path = Path(str(resources.files("fxt_offboard.base") / "airframes" / f"{s}.toml"))
-    else:
-        path = Path(s)
-        if not path.is_absolute() and base_dir is not None and (base_dir / path).exists():
-            path = base_dir / path
+        return Path(str(resources.files("fxt_offboard.base") / "airframes" / f"{s}.toml"))
+    path = Path(s)
+    if not path.is_absolute() and base_dir is not None and (base_dir / path).exists():
+        path = base_dir / path
+    return path
+
+
+def load_airframe(name_or_path: str | os.PathLike[str], base_dir: Path | None = None) -> Airframe:
+    """Load a bundled airframe by name (``paper_quad``) or a TOML file by path (:func:`airframe_path`)."""
+    path = airframe_path(name_or_path, base_dir)
     return from_table(Airframe, load_toml(path), str(path))

@@ -45,9 +45,11 @@ from typing import Any, TypeVar
 
 import numpy as np
 
+from fxt_offboard import __version__
 from fxt_offboard.base.config import ConfigError, check_keys, field, from_table, load_toml
 from fxt_offboard.control.controllers import CONTROLLERS
-from fxt_offboard.mission.loader import missions_dir
+from fxt_offboard.control.gains import profile_path
+from fxt_offboard.mission.loader import mission_files, missions_dir
 
 __all__ = ["Campaign", "GridAxis", "SampleAxis", "RunSpec", "load_campaign", "expand", "campaigns_dir",
            "DISTRIBUTIONS"]
@@ -120,14 +122,19 @@ class Campaign:
 
     @property
     def digest(self) -> str:
-        """SHA-256 of the campaign's meaning: what ``--resume`` checks. The file's text, then each
-        input (mission, profiles) by its content when it is a file (where the folder holding them
-        lies does not change what they fly), by its name when it is a bundled one."""
-        parts = [self.text]
-        for p in (self.mission, *self.profiles):
-            path = Path(p)
-            is_file = p.endswith(".toml") and path.is_file()
-            parts.append(f"sha256:{hashlib.sha256(path.read_bytes()).hexdigest()}" if is_file else p)
+        """SHA-256 of the campaign's meaning: what ``--resume`` checks. The package's version, the
+        file's text, then every file a run reads by its content (the mission, its airframe and each
+        profile, bundled or not: where the folder holding them lies does not change what they fly,
+        an edit of any does); an input that names no file (a profile that does not exist) by its
+        name."""
+        parts = [f"fxt-offboard {__version__}", self.text]
+        for path in mission_files(self.mission):
+            parts.append(_content(path, self.mission))
+        for prof in self.profiles:
+            try:
+                parts.append(_content(profile_path(prof), prof))
+            except ConfigError:
+                parts.append(prof)
         return hashlib.sha256(json.dumps(parts).encode()).hexdigest()
 
 
@@ -145,6 +152,14 @@ class RunSpec:
     @property
     def overrides(self) -> dict[str, Any]:
         return dict(self.values)
+
+
+def _content(path: Path, name: str) -> str:
+    """A file's SHA-256 (its name, when it cannot be read)."""
+    try:
+        return f"sha256:{hashlib.sha256(path.read_bytes()).hexdigest()}"
+    except OSError:
+        return name
 
 
 def campaigns_dir() -> Path:

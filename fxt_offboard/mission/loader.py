@@ -11,12 +11,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from fxt_offboard.base.airframe import Airframe, bundled_airframes, load_airframe
+from fxt_offboard.base.airframe import Airframe, airframe_path, bundled_airframes, load_airframe
 from fxt_offboard.base.config import ConfigError, check_keys, field, from_table, load_toml
 from fxt_offboard.mission.disturbance_specs import DISTURBANCE_KINDS, DisturbanceSpec
 from fxt_offboard.mission.mission import InitialState, MetricWindows, Mission, RefStep, Scenario, Sensors
 
-__all__ = ["load_mission", "bundled_missions", "missions_dir"]
+__all__ = ["load_mission", "bundled_missions", "missions_dir", "mission_files"]
 
 Vec3 = tuple[float, float, float]
 _RATE_LIM = 1e5  # Hz
@@ -77,6 +77,25 @@ def _resolve_mission_path(path: str | os.PathLike[str]) -> Path:
     if not p.exists() and p.suffix == "" and p.parent == Path(".") and str(p) in bundled_missions():
         return missions_dir() / f"{p}.toml"
     return p
+
+
+def mission_files(path: str | os.PathLike[str]) -> tuple[Path, ...]:
+    """The files a mission flies from: its own and its airframe's (what a digest of the mission must
+    cover: an edit of either changes the flight). The mission is read, not validated; one that does
+    not name a readable airframe gives its own file only (loading it names the problem)."""
+    p = _resolve_mission_path(path)
+    try:
+        header = load_toml(p).get("mission")
+        ref = header.get("airframe") if isinstance(header, Mapping) else None
+        if not isinstance(ref, str):
+            return (p,)
+        if ref.endswith(".toml"):
+            frame = Path(ref) if Path(ref).is_absolute() else p.parent / ref
+        else:
+            frame = airframe_path(ref)
+    except ConfigError:
+        return (p,)
+    return (p, frame) if frame.is_file() else (p,)
 
 
 def _require_table(doc: Mapping[str, Any], key: str, source: str) -> Mapping[str, Any]:

@@ -11,7 +11,9 @@ from pathlib import Path
 import pytest
 
 from fxt_offboard.base.config import ConfigError
+from fxt_offboard.base.airframe import airframe_path
 from fxt_offboard.campaign.spec import batches, expand, load_campaign, n_runs
+from fxt_offboard.control.gains import profile_path
 from fxt_offboard.mission import load_mission
 
 BASE = """
@@ -100,18 +102,49 @@ def test_bad_files_and_values_are_one_line_and_exit_2(tmp_path):
 
 
 def test_the_digest_follows_what_the_inputs_fly_not_where_they_lie(tmp_path):
-    # Given a campaign flying a mission file beside it, and a copy of both in another folder
-    mission_text = Path(load_mission("step_z").source).read_text()
-    text = BASE.replace('mission = "step_z"', 'mission = "m.toml"')
+    # Given a campaign flying a mission file beside it on an airframe file beside that, with a
+    # profile file, and a copy of all four in another folder
+    mission_text = Path(load_mission("step_z").source).read_text().replace(
+        'airframe = "paper_quad"', 'airframe = "frame.toml"')
+    frame_text = airframe_path("paper_quad").read_text()
+    profile_text = profile_path("recommended").read_text()
+    text = BASE.replace('mission = "step_z"', 'mission = "m.toml"').replace(
+        'profiles = ["recommended", "paper"]', 'profiles = ["p.toml", "paper"]')
     here, there = tmp_path / "here", tmp_path / "there" / "deeper"
     for d in (here, there):
         d.mkdir(parents=True)
         (d / "m.toml").write_text(mission_text)
+        (d / "frame.toml").write_text(frame_text)
+        (d / "p.toml").write_text(profile_text)
     first, moved = _load(here, text), _load(there, text)
+    assert load_mission(here / "m.toml").airframe == load_mission("step_z").airframe
     # When each digest is taken, Then the two agree (a folder moved can still be resumed)
     assert first.mission != moved.mission and first.digest == moved.digest
-    # and a change to what the mission flies changes it
-    (there / "m.toml").write_text(mission_text.replace("duration = ", "duration = 1", 1))
-    assert _load(there, text).digest != first.digest
-    # as does a change to the campaign file itself
+    # and an edit of what is flown changes it: the mission, its airframe, a profile, the campaign
+    edits = [("m.toml", "duration = ", "duration = 1"), ("frame.toml", "mass = 0.468", "mass = 0.600"),
+             ("p.toml", "[", "# an edit\n[")]
+    for name, old, new in edits:
+        (there / name).write_text((here / name).read_text().replace(old, new, 1))
+        assert _load(there, text).digest != first.digest, name
+        (there / name).write_text((here / name).read_text())
+    assert _load(there, text).digest == first.digest
     assert _load(here, text.replace("seed = 9", "seed = 10")).digest != first.digest
+
+
+def test_the_digest_covers_the_bundled_files_a_run_reads(tmp_path, monkeypatch):
+    import fxt_offboard.campaign.spec as spec
+
+    # Given a campaign naming a bundled mission (on a bundled airframe) and bundled profiles
+    camp = _load(tmp_path)
+    before = camp.digest
+    real = spec._content
+    # When one of those bundled files reads differently, Then so does the digest
+    for name in ("step_z.toml", "paper_quad.toml", "recommended.toml", "paper.toml"):
+        monkeypatch.setattr(spec, "_content", lambda path, label, name=name: real(path, label) + (
+            "+" if path.name == name else ""))
+        assert camp.digest != before, name
+    monkeypatch.undo()
+    assert camp.digest == before
+    # and another version of the package gives another digest
+    monkeypatch.setattr(spec, "__version__", "0.0.0")
+    assert camp.digest != before
