@@ -4,7 +4,6 @@ held-out campaigns (docs/tuning.md)."""
 from __future__ import annotations
 
 import argparse
-import logging
 from pathlib import Path
 
 from fxt_offboard.campaign.spec import load_campaign
@@ -46,7 +45,6 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--test: campaigns with the same name {names}; give each its own [campaign] name")
     pairs(args.profiles, ctrls)  # (a profile that does not load fails before any folder is made)
     out = output_dir(args.out or Path("tuning") / "evaluation", "--out")
-    logging.getLogger("distributed").setLevel(logging.ERROR)
     cells = evaluate_profiles(camps, args.profiles, ctrls, args.scheduler, args.workers)
     files = write_evaluation(cells, names, out)
     print(files[1].read_text(), end="")

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import errno
 import logging
+import os
 import sys
 from collections.abc import Sequence
 
@@ -62,10 +63,23 @@ def _os_error(exc: OSError) -> str:
     return f"{where}{what}{f' ({name})' if name else ''}{f': {hint}' if hint else ''}"
 
 
+def _dask_log_level(verbose: int) -> None:
+    """Dask's own loggers at WARNING, INFO with -v, DEBUG with -vv (Dask sets ``distributed`` to
+    INFO when it is imported, and its records reach the handler configured here): through Dask's
+    configuration, read when ``distributed`` is imported in this process and in the workers it
+    starts (``DASK_LOGGING__DISTRIBUTED``; a value the user set is kept), and on the logger itself
+    when it is imported already."""
+    level = ("warning", "info", "debug")[min(verbose, 2)]
+    chosen = os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", level).upper()
+    if "distributed" in sys.modules and chosen in logging.getLevelNamesMapping():
+        logging.getLogger("distributed").setLevel(chosen)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.WARNING - 10 * min(args.verbose, 2), format="%(levelname)s %(name)s: %(message)s")
+    _dask_log_level(args.verbose)
     prog = f"fxt {args.command}"
     try:
         return args.func(args)

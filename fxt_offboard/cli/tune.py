@@ -84,7 +84,6 @@ def run(args: argparse.Namespace) -> int:
     validation = load_campaign(args.validate) if args.validate else None
     check_storage(args.storage)
     out = output_dir(args.out or Path("tuning") / ctrl, "--out")
-    logging.getLogger("distributed").setLevel(logging.ERROR)
     logging.getLogger("optuna").setLevel(logging.WARNING)  # (the trials are reported below, one line each)
     res = tune(cfg, out, args.scheduler, args.workers, command_line(), _progress(args.quiet), validation, args.top)
     o = res.objective

@@ -98,8 +98,11 @@ def test_a_small_campaign_on_two_workers_gives_the_same_table_as_on_one(tmp_path
 
 def test_the_cli_writes_the_folder_and_a_rerun_reproduces_it(tmp_path):
     src = _write(tmp_path)
-    r = _fxt("campaign", str(src), "--out", str(tmp_path / "c"), "--workers", "2", "-q")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("DASK_")}
+    r = _fxt("campaign", str(src), "--out", str(tmp_path / "c"), "--workers", "2", "-q", env=env)
     assert r.returncode == 0, r.stderr
+    # Dask's own INFO lines stay out of a quiet campaign's output (they are -v's)
+    assert "INFO" not in r.stderr and "distributed" not in r.stderr, r.stderr
     names = {p.name for p in (tmp_path / "c").iterdir()}
     assert {RUNS, "summary.md", "summary.json", "manifest.json", "rmse_window_box.png"} <= names
     summary = json.loads((tmp_path / "c" / "summary.json").read_text())

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from fxt_offboard.base.config import ConfigError
 from fxt_offboard.base.airframe import airframe_path
+from fxt_offboard.base.config import ConfigError
 from fxt_offboard.campaign.spec import batches, expand, load_campaign, n_runs
 from fxt_offboard.control.gains import profile_path
 from fxt_offboard.mission import load_mission
