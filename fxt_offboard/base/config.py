@@ -14,25 +14,26 @@ Unknown keys, missing keys, wrong types, non-finite numbers and out-of-range val
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import math
 import re
 import tomllib
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
 T = TypeVar("T")
 
-__all__ = ["ConfigError", "field", "from_table", "load_toml", "check_keys", "to_table", "check_fields", "out_of_range",
-           "replaced"]
+__all__ = ["ConfigError", "did_you_mean", "field", "from_table", "load_toml", "check_keys", "to_table", "check_fields",
+           "out_of_range", "replaced"]
 
 
 class ConfigError(ValueError):
     """A configuration or mission file does not match its schema."""
 
-    def __init__(self, source: str, key: str, expected: str, got: Any = dataclasses.MISSING):
+    def __init__(self, source: str, key: str, expected: str, got: Any = dataclasses.MISSING, hint: str = ""):
         self.source = source
         self.key = key
         self.expected = expected
@@ -41,7 +42,16 @@ class ConfigError(ValueError):
         msg = f"{where}{key_txt}: expected {expected}"
         if got is not dataclasses.MISSING:
             msg += f", got {got!r}"
+        if hint:
+            msg += f"; {hint}"
         super().__init__(msg)
+
+
+def did_you_mean(name: str, choices: Iterable[str]) -> str:
+    """``did you mean 'x'?`` for the closest of ``choices`` to a mistyped ``name`` (``difflib``'s
+    ratio at least 0.6), or "" when none is close."""
+    close = difflib.get_close_matches(name, list(choices), n=1, cutoff=0.6)
+    return f"did you mean '{close[0]}'?" if close else ""
 
 
 def field(default: Any = dataclasses.MISSING, *, unit: str = "", doc: str = "", **checks: Any) -> Any:

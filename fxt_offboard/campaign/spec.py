@@ -46,13 +46,13 @@ from typing import Any, TypeVar
 import numpy as np
 
 from fxt_offboard import __version__
-from fxt_offboard.base.config import ConfigError, check_keys, field, from_table, load_toml
+from fxt_offboard.base.config import ConfigError, check_keys, did_you_mean, field, from_table, load_toml
 from fxt_offboard.control.controllers import CONTROLLERS
 from fxt_offboard.control.gains import profile_path
 from fxt_offboard.mission.loader import mission_files, missions_dir
 
 __all__ = ["Campaign", "GridAxis", "SampleAxis", "RunSpec", "load_campaign", "expand", "campaigns_dir",
-           "DISTRIBUTIONS"]
+           "bundled_campaigns", "DISTRIBUTIONS"]
 
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")
 _MAX_RUNS = 1_000_000
@@ -167,6 +167,12 @@ def campaigns_dir() -> Path:
     return missions_dir() / "campaigns"
 
 
+def bundled_campaigns() -> list[str]:
+    """Names of the bundled campaigns."""
+    d = campaigns_dir()
+    return sorted(f.stem for f in d.glob("*.toml")) if d.is_dir() else []
+
+
 def _resolve(ref: str, base: Path) -> str:
     if ref.endswith(".toml"):
         p = Path(ref)
@@ -258,10 +264,18 @@ def _check_sample(ax: SampleAxis, source: str, key: str) -> None:
 def load_campaign(path: str | Path) -> Campaign:
     """Load and validate a campaign file (a path, or the name of a bundled one)."""
     p = Path(path)
-    if not p.exists() and p.suffix == "" and (campaigns_dir() / f"{p}.toml").is_file():
-        p = campaigns_dir() / f"{p}.toml"
+    if not p.exists() and p.parent == Path(".") and p.suffix in ("", ".toml"):
+        if p.suffix == "" and (campaigns_dir() / f"{p}.toml").is_file():
+            p = campaigns_dir() / f"{p}.toml"
+        else:
+            names = bundled_campaigns()
+            raise ConfigError(str(p), "", f"a campaign file or a bundled campaign ({', '.join(names)})",
+                              "no such file", hint=did_you_mean(p.stem if p.suffix else str(p), names))
     source = str(p)
     doc = load_toml(p)
+    if "campaign" not in doc and "mission" in doc:
+        raise ConfigError(source, "", "a campaign file (a [campaign] table)", "a mission file",
+                          hint="fly it with fxt simulate, or name it in a campaign's mission key")
     check_keys(doc, {"campaign"}, source, "")
     top = doc.get("campaign")
     if not isinstance(top, Mapping):

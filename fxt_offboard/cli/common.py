@@ -147,8 +147,7 @@ def controllers(arg: str) -> list[str]:
     try:
         return controller_names(arg, CONTROLLERS)
     except ValueError as exc:
-        raise ConfigError("", "--controller", f"'all' or a comma list of {', '.join(CONTROLLERS)} "
-                          "(or module:attr, file.py:attr)", f"{arg} ({exc})") from None
+        raise UserError(f"--controller: {exc}") from None
 
 
 def load_mission_arg(args: argparse.Namespace) -> Mission:

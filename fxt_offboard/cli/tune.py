@@ -8,7 +8,7 @@ import logging
 import sys
 from pathlib import Path
 
-from fxt_offboard.base.config import ConfigError
+from fxt_offboard.base.config import ConfigError, did_you_mean
 from fxt_offboard.campaign.spec import load_campaign
 from fxt_offboard.cli.common import UserError, add_command, command_line, output_dir
 from fxt_offboard.control.controllers import CONTROLLERS
@@ -61,7 +61,9 @@ def _progress(quiet: bool):
 
 def _check(args: argparse.Namespace) -> None:
     if args.controller.lower() not in CONTROLLERS:
-        raise UserError(f"unknown controller {args.controller!r}: expected one of {', '.join(CONTROLLERS)}")
+        hint = did_you_mean(args.controller.lower(), CONTROLLERS)
+        raise UserError(f"unknown controller {args.controller!r}{f' ({hint})' if hint else ''}: "
+                        f"one of {', '.join(CONTROLLERS)}")
     for opt in ("trials", "workers", "in_flight", "top"):
         v = getattr(args, opt)
         if v is not None and v < 1:

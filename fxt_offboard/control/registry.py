@@ -38,6 +38,7 @@ from pathlib import Path
 from typing import Any
 
 from fxt_offboard.base.airframe import Airframe
+from fxt_offboard.base.config import did_you_mean
 
 __all__ = ["ENTRY_POINT_GROUP", "ExternalController", "registered_controllers", "resolve_factory",
            "build_external", "is_spec", "controller_names"]
@@ -105,8 +106,9 @@ def resolve_factory(name: str, builtins: tuple[str, ...] = ()) -> tuple[Callable
         return eps[name].load(), name
     if not is_spec(name):
         known = [*builtins, *sorted(eps)]
-        raise ValueError(f"unknown controller {name!r}: choose from {', '.join(known)}, or name your own as "
-                         f"module:attr or file.py:attr")
+        hint = did_you_mean(name.lower(), known)
+        raise ValueError(f"unknown controller {name!r}{f' ({hint})' if hint else ''}: choose from "
+                         f"{', '.join(known)}, or your own as module:attr or file.py:attr")
     head, _, attr = name.rpartition(":")
     if head.endswith(".py"):
         module = _load_file(Path(head))

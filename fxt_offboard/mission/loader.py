@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from fxt_offboard.base.airframe import Airframe, airframe_path, bundled_airframes, load_airframe
-from fxt_offboard.base.config import ConfigError, check_keys, field, from_table, load_toml
+from fxt_offboard.base.config import ConfigError, check_keys, did_you_mean, field, from_table, load_toml
 from fxt_offboard.mission.disturbance_specs import DISTURBANCE_KINDS, DisturbanceSpec
 from fxt_offboard.mission.mission import InitialState, MetricWindows, Mission, RefStep, Scenario, Sensors
 
@@ -73,9 +73,18 @@ def bundled_missions() -> list[str]:
 
 
 def _resolve_mission_path(path: str | os.PathLike[str]) -> Path:
+    """A mission file's path, or the bundled file of a mission name; a name that is neither raises a
+    ConfigError listing the bundled missions (and the closest of them)."""
     p = Path(path)
-    if not p.exists() and p.suffix == "" and p.parent == Path(".") and str(p) in bundled_missions():
+    if p.exists() or p.parent != Path("."):
+        return p
+    names = bundled_missions()
+    stem = p.stem if p.suffix == ".toml" else str(p)
+    if p.suffix == "" and str(p) in names:
         return missions_dir() / f"{p}.toml"
+    if p.suffix in ("", ".toml"):
+        raise ConfigError(str(p), "", f"a mission file or a bundled mission ({', '.join(names)})", "no such file",
+                          hint=did_you_mean(stem, names))
     return p
 
 
