@@ -27,7 +27,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from fxt_offboard.analysis.metrics import compute_metrics
-from fxt_offboard.base.config import ConfigError, replaced
+from fxt_offboard.base.config import replaced, split_keys
 from fxt_offboard.control import cascade as C
 from fxt_offboard.control.controllers import CONTROLLERS, controller_params
 from fxt_offboard.control.gains import Profile
@@ -61,13 +61,8 @@ class Run:
     def varied(self, overrides: Mapping[str, Any], **tags: Any) -> Run:
         """This run with dotted keys changed: ``mission.<key>`` or ``profile.<key>`` (see
         :func:`fxt_offboard.base.config.replaced`); ``tags`` are added to the run's tags."""
-        mission: dict[str, Any] = {}
-        profile: dict[str, Any] = {}
-        for key, value in overrides.items():
-            head, _, rest = key.partition(".")
-            if head not in ("mission", "profile") or not rest:
-                raise ConfigError("", key, "a key under 'mission.' or 'profile.'", "unknown key")
-            (mission if head == "mission" else profile)[rest] = value
+        parts = split_keys(overrides, ("mission", "profile"))
+        mission, profile = parts["mission"], parts["profile"]
         return Run(replaced(self.mission, mission, self.mission.source) if mission else self.mission,
                    self.controller, replaced(self.profile, profile) if profile else self.profile,
                    self.profile_name, {**self.tags, **tags})

@@ -16,6 +16,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import os
 import re
 import tomllib
 import types
@@ -27,7 +28,7 @@ from typing import Any, TypeVar
 T = TypeVar("T")
 
 __all__ = ["ConfigError", "did_you_mean", "field", "from_table", "load_toml", "check_keys", "to_table", "check_fields",
-           "out_of_range", "replaced"]
+           "out_of_range", "replaced", "split_keys"]
 
 
 class ConfigError(ValueError):
@@ -62,12 +63,23 @@ def field(default: Any = dataclasses.MISSING, *, unit: str = "", doc: str = "", 
     return dataclasses.field(default=default, metadata=meta)
 
 
+#: the largest configuration file read [bytes] (a mission of 100,000 reference steps is about 7 MB)
+MAX_TOML_BYTES = 16 * 1024 * 1024
+
+
 def load_toml(path: str | Path) -> dict[str, Any]:
-    """Read a TOML file; unreadable or malformed files become a ConfigError naming the file."""
+    """Read a TOML file; unreadable, malformed, oversized (over :data:`MAX_TOML_BYTES`) or too deeply
+    nested files become a ConfigError naming the file, before the text is read or parsed further."""
     p = Path(path)
     try:
         with p.open("rb") as fh:
+            size = os.fstat(fh.fileno()).st_size
+            if size > MAX_TOML_BYTES:
+                raise ConfigError(str(p), "", f"a TOML file of at most {MAX_TOML_BYTES // 2**20} MiB",
+                                  f"{size / 2**20:.0f} MiB")
             return tomllib.load(fh)
+    except RecursionError:  # (tomllib parses nested arrays and inline tables recursively)
+        raise ConfigError(str(p), "", "TOML nested a few hundred levels at most", "deeper nesting") from None
     except FileNotFoundError:
         raise ConfigError(str(p), "", "an existing TOML file", "no such file") from None
     except IsADirectoryError:
@@ -302,6 +314,19 @@ def replaced(obj: T, overrides: Mapping[str, Any], source: str = "") -> T:
     for key, value in overrides.items():
         obj = _replace_at(obj, _path(key, source), value, source, key)
     return obj
+
+
+def split_keys(overrides: Mapping[str, Any], heads: tuple[str, ...]) -> dict[str, dict[str, Any]]:
+    """Dotted keys by their first part: ``{"mission.duration": 5}`` with heads ``("mission",
+    "profile")`` is ``{"mission": {"duration": 5}, "profile": {}}``; a key under none of ``heads``
+    raises :class:`ConfigError` naming it."""
+    out: dict[str, dict[str, Any]] = {h: {} for h in heads}
+    for key, value in overrides.items():
+        head, _, rest = key.partition(".")
+        if head not in out or not rest:
+            raise ConfigError("", key, f"a key under {' or '.join(repr(h + '.') for h in heads)}", "unknown key")
+        out[head][rest] = value
+    return out
 
 
 def to_table(obj: Any) -> Any:

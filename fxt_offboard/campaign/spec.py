@@ -46,10 +46,19 @@ from typing import Any, TypeVar
 import numpy as np
 
 from fxt_offboard import __version__
-from fxt_offboard.base.config import ConfigError, check_keys, did_you_mean, field, from_table, load_toml
+from fxt_offboard.base.config import (
+    ConfigError,
+    check_keys,
+    did_you_mean,
+    field,
+    from_table,
+    load_toml,
+    replaced,
+    split_keys,
+)
 from fxt_offboard.control.controllers import CONTROLLERS
-from fxt_offboard.control.gains import profile_path
-from fxt_offboard.mission.loader import mission_files, missions_dir
+from fxt_offboard.control.gains import load_profile, profile_path
+from fxt_offboard.mission.loader import load_mission, mission_files, missions_dir
 
 __all__ = ["Campaign", "GridAxis", "SampleAxis", "RunSpec", "load_campaign", "expand", "campaigns_dir",
            "bundled_campaigns", "DISTRIBUTIONS"]
@@ -255,6 +264,8 @@ def _check_sample(ax: SampleAxis, source: str, key: str) -> None:
     low, high = ax.low, ax.high
     if ax.dist in ("uniform", "loguniform") and low is not None and high is not None and not low < high:
         raise ConfigError(source, f"{key}.high", f"> low ({low})", high)
+    if ax.dist == "uniform" and low is not None and high is not None and not math.isfinite(high - low):
+        raise ConfigError(source, f"{key}.high", "a range high - low that is a finite number", high)
     if ax.dist == "loguniform" and low is not None and not low > 0.0:
         raise ConfigError(source, f"{key}.low", "> 0 for loguniform", low)
     if ax.dist == "choice" and not ax.values:
@@ -317,7 +328,48 @@ def load_campaign(path: str | Path) -> Campaign:
     n = n_runs(camp)
     if n > _MAX_RUNS:
         raise ConfigError(source, "campaign", f"at most {_MAX_RUNS} runs", n)
+    _check_ends(camp)
     return camp
+
+
+def _ends(camp: Campaign) -> list[dict[str, Any]]:
+    """The campaign's two corners: every axis at its first value (grid), low (uniform and loguniform),
+    mean (normal) or first choice, then every axis at its last, high, mean or last choice."""
+    corners: list[dict[str, Any]] = [{}, {}]
+    for i, ax in enumerate(camp.grid):
+        vals = _grid_values(ax, camp.source, f"campaign.grid[{i}]")
+        for corner, v in zip(corners, (vals[0], vals[-1])):
+            corner.update(zip(ax.keys, v) if ax.keys is not None else ((axis_keys(ax)[0], v),))
+    for sx in camp.sample:
+        if sx.dist == "choice":
+            choices = _given(sx.values, sx, "values")
+            pair: tuple[Any, Any] = (choices[0], choices[-1])
+        elif sx.dist == "normal":
+            pair = (sx.mean, sx.mean)
+        else:
+            pair = (sx.low, sx.high)
+        for corner, v in zip(corners, pair):
+            corner[sx.key] = v if sx.size == 1 or sx.dist == "choice" else [v] * sx.size
+    return corners
+
+
+def _check_ends(camp: Campaign) -> None:
+    """The mission and every profile take the campaign's two corners (:func:`_ends`), as the runs
+    will (``Run.varied``): a value out of a key's range (a grid on ``mission.duration = 1e9``) is
+    refused here, in one line, not by every run on the cluster."""
+    if not camp.grid and not camp.sample:
+        return
+    mission = load_mission(camp.mission)
+    profiles = [load_profile(p) for p in camp.profiles]
+    for corner in _ends(camp):
+        try:
+            parts = split_keys(corner, ("mission", "profile"))
+            replaced(mission, parts["mission"], mission.source)
+            for prof in profiles:
+                replaced(prof, parts["profile"])
+        except ConfigError as exc:
+            raise ConfigError(camp.source, "campaign", "grid and sample values the mission and profiles take",
+                              hint=str(exc)) from None
 
 
 def _grid_points(camp: Campaign) -> list[tuple[tuple[str, Any], ...]]:

@@ -12,6 +12,7 @@ from typing import Any
 
 from fxt_offboard.base.airframe import Airframe
 from fxt_offboard.base.config import field
+from fxt_offboard.mission.limits import TIME_LIMIT_S
 from fxt_offboard.plant.disturbances import Constant, Disturbance, Sinusoid, Step, paper_force, paper_moment
 
 __all__ = [
@@ -26,7 +27,6 @@ __all__ = [
 
 Vec3 = tuple[float, float, float]
 
-_TIME_LIM = 1e5  # s
 _DIST_LIM = 1e4  # N, N m or rad/s^2
 _ZERO3: Vec3 = (0.0, 0.0, 0.0)
 _TIME_BASES = ("absolute", "onset")
@@ -75,7 +75,7 @@ class PaperForceSpec(DisturbanceSpec):
     """
 
     kind: str = dataclasses.field(default="paper_force", init=False)
-    onset: float = field(15.0, unit="s", min=0.0, max=_TIME_LIM)
+    onset: float = field(15.0, unit="s", min=0.0, max=TIME_LIMIT_S)
     phase_x_rad: float = field(2.0 * math.pi, unit="rad", min=-1e3, max=1e3)
     phase_y_rad: float = field(2.0 * math.pi, unit="rad", min=-1e3, max=1e3)
     time_base: str = field("absolute", choices=_TIME_BASES)
@@ -97,7 +97,7 @@ class PaperMomentSpec(DisturbanceSpec):
     """
 
     kind: str = dataclasses.field(default="paper_moment", init=False)
-    onset: float = field(10.0, unit="s", min=0.0, max=_TIME_LIM)
+    onset: float = field(10.0, unit="s", min=0.0, max=TIME_LIMIT_S)
     moment_mode: str = field("normalized", choices=("normalized", "literal"))
     time_base: str = field("absolute", choices=_TIME_BASES)
     scale: float = field(1.0, doc="amplitude factor", min=0.0, max=100.0)
@@ -131,8 +131,8 @@ class StepSpec(DisturbanceSpec):
     kind: str = dataclasses.field(default="step", init=False)
     target: str = field(choices=_TARGETS)
     value: Vec3 = field(unit="N | N m | rad/s^2", min=-_DIST_LIM, max=_DIST_LIM)
-    onset: float = field(unit="s", min=0.0, max=_TIME_LIM)
-    until: float | None = field(None, unit="s", min=0.0, max=_TIME_LIM)
+    onset: float = field(unit="s", min=0.0, max=TIME_LIMIT_S)
+    until: float | None = field(None, unit="s", min=0.0, max=TIME_LIMIT_S)
     units: str | None = field(None, choices=_MOMENT_UNITS, doc="moments only; default newton_metre")
 
     def build(self, airframe: Airframe) -> Disturbance:
@@ -160,7 +160,7 @@ class SinusoidSpec(DisturbanceSpec):
     freq_hz: Vec3 = field(unit="Hz", min=0.0, max=1e3)
     phase_rad: Vec3 = field(_ZERO3, unit="rad", min=-1e3, max=1e3)
     offset: Vec3 = field(_ZERO3, unit="N | N m | rad/s^2", min=-_DIST_LIM, max=_DIST_LIM)
-    onset: float = field(0.0, unit="s", min=0.0, max=_TIME_LIM)
+    onset: float = field(0.0, unit="s", min=0.0, max=TIME_LIMIT_S)
     time_base: str = field("absolute", choices=_TIME_BASES)
     units: str | None = field(None, choices=_MOMENT_UNITS, doc="moments only; default newton_metre")
 

@@ -14,13 +14,12 @@ from typing import Any
 from fxt_offboard.base.airframe import Airframe, airframe_path, bundled_airframes, load_airframe
 from fxt_offboard.base.config import ConfigError, check_keys, did_you_mean, field, from_table, load_toml
 from fxt_offboard.mission.disturbance_specs import DISTURBANCE_KINDS, DisturbanceSpec
+from fxt_offboard.mission.limits import MAX_STEPS, RATE_LIMIT_HZ, TIME_LIMIT_S
 from fxt_offboard.mission.mission import InitialState, MetricWindows, Mission, RefStep, Scenario, Sensors
 
 __all__ = ["load_mission", "bundled_missions", "missions_dir", "mission_files"]
 
 Vec3 = tuple[float, float, float]
-_RATE_LIM = 1e5  # Hz
-_TIME_LIM = 1e5  # s
 
 
 # --------------------------------------------------------------------------------------------- TOML schemas
@@ -47,12 +46,12 @@ class _MissionHeader:
     """TOML schema of the [mission] table."""
 
     name: str = field(doc="mission name")
-    duration: float = field(unit="s", gt=0.0, max=_TIME_LIM)
-    plant_rate_hz: float = field(unit="Hz", gt=0.0, max=_RATE_LIM)
-    control_rate_hz: float = field(unit="Hz", gt=0.0, max=_RATE_LIM)
+    duration: float = field(unit="s", gt=0.0, max=TIME_LIMIT_S)
+    plant_rate_hz: float = field(unit="Hz", gt=0.0, max=RATE_LIMIT_HZ)
+    control_rate_hz: float = field(unit="Hz", gt=0.0, max=RATE_LIMIT_HZ)
     airframe: str = field(doc="bundled airframe name or .toml path relative to the mission file")
     description: str = field("", doc="free text")
-    autopilot_rate_hz: float | None = field(None, unit="Hz", gt=0.0, max=_RATE_LIM,
+    autopilot_rate_hz: float | None = field(None, unit="Hz", gt=0.0, max=RATE_LIMIT_HZ,
                                             doc="the SITL autopilot's own loop rate (unset: the control rate)")
 
 
@@ -145,6 +144,8 @@ def _load_steps(doc: Mapping[str, Any], source: str) -> tuple[RefStep, ...]:
     if "step" not in ref:
         raise ConfigError(source, "reference.step", "at least one [[reference.step]] table", "missing key")
     tables = _array_of_tables(ref["step"], source, "reference.step")
+    if len(tables) > MAX_STEPS:
+        raise ConfigError(source, "reference.step", f"at most {MAX_STEPS:,} steps", f"{len(tables):,} steps")
     return tuple(from_table(RefStep, t, source, f"reference.step[{i}]") for i, t in enumerate(tables))
 
 

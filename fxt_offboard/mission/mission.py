@@ -34,6 +34,7 @@ import numpy as np
 from fxt_offboard.base.airframe import Airframe
 from fxt_offboard.base.config import ConfigError, field
 from fxt_offboard.mission.disturbance_specs import DisturbanceSpec
+from fxt_offboard.mission.limits import RATE_LIMIT_HZ, TIME_LIMIT_S
 from fxt_offboard.plant.disturbances import Composite, Disturbance
 from fxt_offboard.plant.vehicle_config import InitialState, Sensors, VehicleConfig
 
@@ -44,8 +45,6 @@ Reference = tuple[Vec3, Vec3, float, float]
 
 _POS_LIM = 1e4  # m
 _VEL_LIM = 1e3  # m/s
-_RATE_LIM = 1e5  # Hz
-_TIME_LIM = 1e5  # s
 _ZERO3: Vec3 = (0.0, 0.0, 0.0)
 
 
@@ -54,7 +53,7 @@ _ZERO3: Vec3 = (0.0, 0.0, 0.0)
 class RefStep:
     """A reference held from ``t`` until the next step (docs/design.md §12: piecewise constant)."""
 
-    t: float = field(unit="s", min=0.0, max=_TIME_LIM)
+    t: float = field(unit="s", min=0.0, max=TIME_LIMIT_S)
     pos_enu: Vec3 = field(unit="m", min=-_POS_LIM, max=_POS_LIM)
     yaw_deg: float = field(unit="deg", min=-360.0, max=360.0)
     vel_enu: Vec3 = field(_ZERO3, unit="m/s", min=-_VEL_LIM, max=_VEL_LIM)
@@ -93,11 +92,11 @@ class MetricWindows:
     applied before the settling test [s].
     """
 
-    t_from: float = field(2.0, unit="s", min=0.0, max=_TIME_LIM)
-    window: tuple[float, float] = field((20.0, 40.0), unit="s", min=0.0, max=_TIME_LIM)
-    step_times: tuple[float, ...] | None = field(None, unit="s", min=0.0, max=_TIME_LIM)
+    t_from: float = field(2.0, unit="s", min=0.0, max=TIME_LIMIT_S)
+    window: tuple[float, float] = field((20.0, 40.0), unit="s", min=0.0, max=TIME_LIMIT_S)
+    step_times: tuple[float, ...] | None = field(None, unit="s", min=0.0, max=TIME_LIMIT_S)
     settle_band: float = field(0.02, gt=0.0, max=1.0)
-    smooth_s: float = field(0.5, unit="s", min=0.0, max=_TIME_LIM)
+    smooth_s: float = field(0.5, unit="s", min=0.0, max=TIME_LIMIT_S)
     settle_band_abs: float | None = field(None, unit="m (rad for yaw)", doc="an absolute settling band instead",
                                           gt=0.0, max=1e3)
 
@@ -197,12 +196,12 @@ class Mission:
         """Cross-field checks (per-field types and ranges are enforced by the TOML schema)."""
         if not self.name.strip():
             raise self._fail("mission.name", "a non-empty string", self.name)
-        if not (math.isfinite(self.duration) and self.duration > 0.0):
-            raise self._fail("mission.duration", "a finite number > 0 [s]", self.duration)
+        if not (math.isfinite(self.duration) and 0.0 < self.duration <= TIME_LIMIT_S):
+            raise self._fail("mission.duration", f"a number > 0 and <= {TIME_LIMIT_S:g} [s]", self.duration)
         for key in ("plant_rate_hz", "control_rate_hz", "autopilot_rate_hz"):
             rate = getattr(self, key)
-            if rate is not None and not (math.isfinite(rate) and rate > 0.0):
-                raise self._fail(f"mission.{key}", "a finite number > 0 [Hz]", rate)
+            if rate is not None and not (math.isfinite(rate) and 0.0 < rate <= RATE_LIMIT_HZ):
+                raise self._fail(f"mission.{key}", f"a number > 0 and <= {RATE_LIMIT_HZ:g} [Hz]", rate)
         for key in ("control_rate_hz", "autopilot_rate_hz"):
             if getattr(self, key) is not None:
                 self._validate_tick_rate(key, getattr(self, key))

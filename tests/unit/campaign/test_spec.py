@@ -13,6 +13,7 @@ import pytest
 from fxt_offboard.base.airframe import airframe_path
 from fxt_offboard.base.config import ConfigError
 from fxt_offboard.campaign.spec import batches, expand, load_campaign, n_runs
+from fxt_offboard.cli.main import main
 from fxt_offboard.control.gains import profile_path
 from fxt_offboard.mission import load_mission
 
@@ -85,12 +86,32 @@ def test_expansion_is_deterministic_and_every_controller_flies_every_scenario(tm
     ('controllers = ["afxtdobc", "bc"]', 'controllers = ["pid"]', "campaign.controllers"),
     ("samples = 5", "samples = 0", "campaign.samples"),
     ('values = [[0.5, 0.5, 0.5], [1.0, 1.0, 1.0]]', 'values = []', "campaign.sample[1].values"),
+    # a range numpy cannot draw from
+    ("low = 0.0\nhigh = 0.03", "low = -1e308\nhigh = 1e308", "campaign.sample[0].high"),
+    # values the mission or a profile would refuse in every run: refused once, at load, naming the key
+    ("high = 0.03", "high = 30.0", "key 'scenario.motor_lag': expected a number in [0, 1]"),
+    ("base = [0.0, 0.0, 20.0]", "base = [0.0, 0.0, 1e9]", "key 'steps[1].pos_enu[2]'"),
+    ('values = [[0.5, 0.5, 0.5], [1.0, 1.0, 1.0]]', 'values = [[0.5, 0.5, 0.5], [-1.0, 1.0, 1.0]]',
+     "afxtdobc.position.k1"),
 ])
 def test_malformed_campaigns_name_the_file_and_the_key(tmp_path, old, new, key):
     assert BASE.count(old) == 1
     with pytest.raises(ConfigError) as info:
         _load(tmp_path, BASE.replace(old, new))
     assert "c.toml" in str(info.value) and key in str(info.value)
+
+
+def test_a_grid_beyond_the_missions_own_limit_is_refused_before_any_run(tmp_path, capsys):
+    # Given a grid on the mission's duration far beyond what a mission file may hold (1e5 s)
+    text = BASE.split("[[campaign.grid]]")[0] + '[[campaign.grid]]\nkey = "mission.duration"\nvalues = [1e9]\n'
+    src = tmp_path / "long.toml"
+    src.write_text(text)
+    # When fxt campaign is asked to fly it, Then one line names the key and the limit, exit 2,
+    # and no folder is made
+    rc = main(["campaign", str(src), "--out", str(tmp_path / "out"), "-q"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "mission.duration" in err[0] and "100000" in err[0], err
+    assert not (tmp_path / "out").exists()
 
 
 def test_bad_files_and_values_are_one_line_and_exit_2(tmp_path):
