@@ -36,7 +36,14 @@ from fxt_offboard.plant import kernels as K
 from fxt_offboard.sim import engine as E
 from fxt_offboard.sim.flightlog import FlightLog
 from fxt_offboard.sim.parallel import available_threads, fly_group, threads
-from fxt_offboard.sim.simulate import FlightArrays, flight_arrays, flight_meta, simulate
+from fxt_offboard.sim.simulate import (
+    FlightArrays,
+    check_flight_memory,
+    flight_arrays,
+    flight_bytes,
+    flight_meta,
+    simulate,
+)
 
 __all__ = ["Run", "RunResult", "BatchResult", "fly_batch", "DEFAULT_GROUP"]
 
@@ -193,6 +200,8 @@ def _stack(arrays: list[FlightArrays], params: list[np.ndarray]) -> _GroupArgs:
 
 
 def _fly_group(runs: list[Run], logs: bool):
+    # the group's logs are allocated at once, each as long as its longest run's
+    check_flight_memory(max((r.mission for r in runs), key=flight_bytes), flights=len(runs))
     arrays = [flight_arrays(r.mission) for r in runs]
     made = [controller_params(r.controller, r.mission.airframe, r.profile) for r in runs]
     args = _stack(arrays, [cp for cp, _ in made])

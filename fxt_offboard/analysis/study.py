@@ -31,6 +31,7 @@ from fxt_offboard.control.controllers import CONTROLLERS
 from fxt_offboard.control.gains import Profile, bundled_profiles, load_profile, profile_path
 from fxt_offboard.control.registry import controller_names
 from fxt_offboard.mission import Mission, load_mission
+from fxt_offboard.sim.simulate import check_flight_memory
 from fxt_offboard.sim.simulate import simulate as simulate_one
 
 __all__ = ["simulate", "compare", "score_tlog", "as_mission", "as_profile", "as_controllers"]
@@ -69,6 +70,7 @@ def simulate(mission: Mission | str | os.PathLike[str], controllers: str | Seque
     m = as_mission(mission, control_rate)
     prof = as_profile(profile)
     names = as_controllers(controllers)
+    check_flight_memory(m, flights=len(names))  # (every controller's log is kept)
     res = Results({}, {}, m, prof.name)
     for name in names:
         try:

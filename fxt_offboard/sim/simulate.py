@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from fxt_offboard.base.config import ConfigError
+from fxt_offboard.base.memory import available_bytes, gib
 from fxt_offboard.control import cascade as C
 from fxt_offboard.control.controllers import (
     CascadeController,
@@ -35,7 +37,8 @@ from fxt_offboard.mission.scenario import SensorNoise, build_plant, delay_ticks,
 from fxt_offboard.sim import engine as E
 from fxt_offboard.sim.flightlog import FlightLog, FlightMeta
 
-__all__ = ["simulate", "ProgressFn", "FlightArrays", "flight_arrays", "flight_meta", "ENGINES"]
+__all__ = ["simulate", "ProgressFn", "FlightArrays", "flight_arrays", "flight_meta", "flight_bytes",
+           "check_flight_memory", "ENGINES"]
 
 log = logging.getLogger(__name__)
 
@@ -67,8 +70,29 @@ class FlightArrays:
         return np.zeros((self.delay + 1, len(self.x0)))
 
 
+def flight_bytes(mission: Mission) -> int:
+    """The memory one flight of ``mission`` takes [bytes]: its log rows, the flight log made of them
+    (a copy) and, with sensor noise, the noise drawn for every tick (measured: 880 B per tick)."""
+    n_ticks = int(round(mission.duration / mission.control_dt))
+    noisy = SensorNoise(mission.scenario.sensors).active
+    return 8 * n_ticks * (2 * E.LOG_WIDTH + (12 if noisy else 0))
+
+
+def check_flight_memory(mission: Mission, flights: int = 1) -> None:
+    """Refuse, in one ConfigError naming the mission's duration, ``flights`` flights of ``mission``
+    that need more memory than the machine has available (:func:`flight_bytes`)."""
+    need, avail = flights * flight_bytes(mission), available_bytes()
+    if avail is not None and need > avail:
+        what = f"{flights} flights" if flights > 1 else "a flight"
+        raise ConfigError(mission.source, "mission.duration",
+                          f"{what} that {'fit' if flights > 1 else 'fits'} in the memory available ({gib(avail)})",
+                          f"{mission.duration:g} s at {mission.control_rate_hz:g} Hz: {gib(need)}")
+
+
 def flight_arrays(mission: Mission) -> FlightArrays:
-    """The arrays of a mission's truth model and reference (the plant of :func:`build_plant`)."""
+    """The arrays of a mission's truth model and reference (the plant of :func:`build_plant`), once
+    :func:`check_flight_memory` has found room for its flight."""
+    check_flight_memory(mission)
     plant = build_plant(mission)
     ref_t, ref_v = mission.reference_table()
     dt = mission.control_dt
