@@ -50,10 +50,14 @@ class CampaignResult:
     batches_reused: int
     wall_s: float
     dashboard: str | None
+    runs_flown: int = 0  # the runs of the batches flown now (a resume keeps the others)
 
     @property
     def runs_per_minute(self) -> float:
-        return 60.0 * self.runs / self.wall_s if self.wall_s > 0 else float("inf")
+        """The rate of the runs flown now (kept ones are not flown: 0 when nothing was)."""
+        if not self.runs_flown:
+            return 0.0
+        return 60.0 * self.runs_flown / self.wall_s if self.wall_s > 0 else float("inf")
 
 
 def fly_specs(camp: Campaign, specs: list[RunSpec]) -> list[dict]:
@@ -162,8 +166,8 @@ def run_campaign(camp: Campaign, out: Path, scheduler: str | None = None, worker
             dashboard = getattr(client, "dashboard_link", None)
             if dashboard and on_dashboard is not None:
                 on_dashboard(dashboard)
-            futures = {client.submit(fly_specs, camp, parts[i], pure=False, retries=3,
-                                     key=f"batch-{i}-{camp.digest[:12]}"): i
+            digest = camp.digest[:12]
+            futures = {client.submit(fly_specs, camp, parts[i], pure=False, retries=3, key=f"batch-{i}-{digest}"): i
                        for i in todo}
             for fut in as_completed(futures):
                 i = futures[fut]
@@ -174,7 +178,8 @@ def run_campaign(camp: Campaign, out: Path, scheduler: str | None = None, worker
     table = read_batches(out, len(parts))
     _write_atomic(table, out / RUNS)
     wall = time.perf_counter() - t0
-    return CampaignResult(out, len(specs), len(todo), len(done), wall, dashboard)
+    return CampaignResult(out, len(specs), len(todo), len(done), wall, dashboard,
+                          runs_flown=sum(len(parts[i]) for i in todo))
 
 
 def read_batches(out: Path, n_batches: int) -> pa.Table:

@@ -62,8 +62,11 @@ def run(args: argparse.Namespace) -> int:
     if prog.tty and not args.quiet:
         print(file=sys.stderr)
     files = campaign_report(camp, out, command_line())
-    print(f"{camp.name}: {res.runs} runs ({res.batches_flown} batches flown, {res.batches_reused} kept) in "
-          f"{res.wall_s:.1f} s, {res.runs_per_minute:.0f} runs/min; {out / RUNS}, "
-          + ", ".join(p.name for p in files))
+    if res.batches_flown:
+        flown = (f"{res.runs} runs ({res.batches_flown} batches flown, {res.batches_reused} kept) in "
+                 f"{res.wall_s:.1f} s, {res.runs_per_minute:.0f} runs/min")
+    else:
+        flown = f"nothing to fly: all {res.runs} runs were in the folder ({res.batches_reused} batches kept)"
+    print(f"{camp.name}: {flown}; {out / RUNS}, " + ", ".join(p.name for p in files))
     print((out / "summary.md").read_text(), end="")
     return 0

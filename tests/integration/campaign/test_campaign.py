@@ -120,7 +120,8 @@ def test_the_cli_writes_the_folder_and_a_rerun_reproduces_it(tmp_path):
     again = _fxt("campaign", str(src), "--out", str(tmp_path / "c"), "-q")
     assert again.returncode == 2 and again.stderr.count("\n") == 1 and "--resume" in again.stderr
     res = _fxt("campaign", str(src), "--out", str(tmp_path / "c"), "--resume", "-q")
-    assert res.returncode == 0 and "0 batches flown, 3 kept" in res.stdout
+    assert res.returncode == 0 and "nothing to fly: all 12 runs were in the folder (3 batches kept)" in res.stdout
+    assert "runs/min" not in res.stdout
 
 
 def test_a_killed_client_resumes_and_the_table_is_the_same(tmp_path):
