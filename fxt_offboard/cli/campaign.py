@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from fxt_offboard.campaign.spec import load_campaign
+from fxt_offboard.campaign.spec import bundled_campaigns, load_campaign
 from fxt_offboard.cli.common import UserError, add_command, command_line, output_dir
 
 __all__ = ["add_parser", "run"]
@@ -20,8 +20,7 @@ def add_parser(sub) -> None:
                     "A killed campaign resumes with --resume (finished batches are kept).",
                     "fxt campaign missions/campaigns/robustness.toml --out campaigns/robustness\n"
                     "fxt campaign robustness --scheduler tcp://10.0.0.5:8786")
-    s.add_argument("campaign", help="campaign TOML file, or a bundled name (robustness, fxt_settling, "
-                                    "disturbance_frequency)")
+    s.add_argument("campaign", help=f"campaign TOML file, or a bundled name ({', '.join(bundled_campaigns())})")
     s.add_argument("--out", type=Path, metavar="DIR", help="campaign folder (default: campaigns/NAME)")
     s.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler (tcp://host:8786); default: an embedded "
                                                          "LocalCluster")

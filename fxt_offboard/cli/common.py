@@ -15,6 +15,7 @@ from typing import overload
 
 from fxt_offboard.base.config import ConfigError
 from fxt_offboard.control.controllers import CONTROLLERS
+from fxt_offboard.control.gains import bundled_profiles
 from fxt_offboard.control.registry import controller_names
 from fxt_offboard.mavlink.ports import PortInUse, check_udp_bindable
 from fxt_offboard.mavlink.signing import SigningError, load_key
@@ -49,6 +50,12 @@ def add_command(sub, name: str, help: str, description: str, examples: str) -> a
     return sub.add_parser(name, help=help, description=textwrap.fill(description, width=79),
                           formatter_class=HelpFormatter,
                           epilog="example:\n" + "\n".join("  " + ln for ln in examples.strip().splitlines()))
+
+
+def add_profile_option(s: argparse.ArgumentParser) -> None:
+    """``--profile``, its help naming every bundled profile (one declaration for every command)."""
+    s.add_argument("--profile", default="recommended",
+                   help=f"gain profile: a bundled one ({', '.join(bundled_profiles())}) or a TOML path")
 
 
 def add_table_option(s: argparse.ArgumentParser) -> None:

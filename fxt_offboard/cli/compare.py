@@ -11,6 +11,7 @@ from fxt_offboard.analysis import study
 from fxt_offboard.cli.common import (
     Progress,
     add_command,
+    add_profile_option,
     add_table_option,
     command_line,
     controllers,
@@ -29,7 +30,7 @@ def add_parser(sub) -> None:
                     "fxt compare paper_steps --profile paper --out report/paper")
     s.add_argument("mission", help="mission TOML file, or a bundled name (paper_steps, hover, step_z, "
                                    "constant_disturbance)")
-    s.add_argument("--profile", default="recommended", help="gain profile: paper, recommended, or a TOML path")
+    add_profile_option(s)
     s.add_argument("--controller", metavar="NAMES", default="all",
                    help="afxtdobc, esobc, ftbc, bc, a comma list, all (the four), or your own "
                         "(module:attr, file.py:attr)")

@@ -16,6 +16,7 @@ from fxt_offboard.cli.common import (
     Progress,
     UserError,
     add_command,
+    add_profile_option,
     add_table_option,
     check_lockstep_rates,
     controllers,
@@ -39,7 +40,7 @@ def add_flight_options(s) -> None:
     """The options ``fly`` and ``run`` share."""
     s.add_argument("mission", help="mission TOML file, or a bundled name (paper_steps, hover, step_z, "
                                    "constant_disturbance)")
-    s.add_argument("--profile", default="recommended", help="gain profile: paper, recommended, or a TOML path")
+    add_profile_option(s)
     s.add_argument("--output", choices=("motors", "rates"), default="motors",
                    help="motors: four rotor speeds; rates: body rates + thrust for the autopilot's rate loop")
     s.add_argument("--tlog", type=Path, metavar="FILE", help="record every frame (and the controller's internals) here "

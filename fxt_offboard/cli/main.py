@@ -21,12 +21,14 @@ import errno
 import logging
 import os
 import sys
+import textwrap
 from collections.abc import Sequence
 
 from fxt_offboard import __version__
 from fxt_offboard.base.config import ConfigError
 from fxt_offboard.cli import campaign, compare, evaluate, fly, replay, run, simulate, sitl, tune
 from fxt_offboard.cli.common import HelpFormatter, UserError
+from fxt_offboard.mission.loader import bundled_missions
 
 __all__ = ["main", "build_parser"]
 
@@ -44,8 +46,18 @@ pilot, a ground station or a failsafe, 130 interrupted.
 """
 
 
+def _description() -> str:
+    """The module's first paragraph (the commands are listed once, by argparse, below it) and the
+    bundled missions, all of them."""
+    first = (__doc__ or "").split("\n\n")[0].rstrip(":")
+    missions = textwrap.fill(f"Missions are TOML files or the bundled names ({', '.join(bundled_missions())}); "
+                             "fxt COMMAND --help for each command.", width=99)
+    return f"{first}.\n\n{missions}"
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="fxt", description=__doc__, epilog=_EXAMPLES, formatter_class=HelpFormatter)
+    p = argparse.ArgumentParser(prog="fxt", description=_description(), epilog=_EXAMPLES,
+                                formatter_class=HelpFormatter)
     p.add_argument("--version", action="version", version=f"fxt-offboard {__version__}")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv: debug)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")

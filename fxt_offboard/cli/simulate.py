@@ -12,6 +12,7 @@ from fxt_offboard.cli.common import (
     Progress,
     UserError,
     add_command,
+    add_profile_option,
     add_table_option,
     command_line,
     controllers,
@@ -33,7 +34,7 @@ def add_parser(sub) -> None:
     s.add_argument("--controller", metavar="NAMES", default="all",
                    help="afxtdobc, esobc, ftbc, bc, a comma list, all (the four), or your own "
                         "(module:attr, file.py:attr)")
-    s.add_argument("--profile", default="recommended", help="gain profile: paper, recommended, or a TOML path")
+    add_profile_option(s)
     s.add_argument("--json", type=Path, metavar="FILE", help="write the metrics as JSON (docs/json-schema.md)")
     s.add_argument("--plot", type=Path, metavar="DIR", help="write PNG figures into this folder")
     s.add_argument("--csv", type=Path, metavar="DIR",

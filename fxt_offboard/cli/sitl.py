@@ -33,8 +33,9 @@ def add_parser(sub) -> None:
                         "default px4_sitl: the PX4-like quadrotor on the ground at home")
     g = s.add_mutually_exclusive_group()
     g.add_argument("--lockstep", dest="lockstep", action="store_true", default=True,
-                   help="simulated time advances when the offboard answers each tick")
-    g.add_argument("--realtime", dest="lockstep", action="store_false", help="real-time clock")
+                   help="the default: simulated time advances when the offboard answers each tick")
+    g.add_argument("--realtime", dest="lockstep", action="store_false",
+                   help="a real-time clock instead (for MAVSDK, MAVProxy, QGC: clients that do not answer each tick)")
     s.add_argument("--speed", type=float, default=1.0, help="real-time rate (1 = real time, N = N times faster)")
     s.add_argument("--bind", default="127.0.0.1", help="bind address (loopback unless asked)")
     s.add_argument("--port", type=int, default=14580, help="offboard link: local port")
