@@ -1,5 +1,5 @@
 """``python -m fxt_offboard.cli``: the ``fxt`` command."""
 
-from fxt_offboard.cli.main import main
+from fxt_offboard.cli.launch import main
 
 raise SystemExit(main())

@@ -33,6 +33,12 @@ class UserError(Exception):
     exit status 2)."""
 
 
+#: exit statuses beyond 0 (done), 2 (a mistake in the command or its inputs, one line) and 130
+#: (interrupted), written once (README, "Exit status"); 5 is TAKEN_OVER_EXIT (offboard/pilot.py)
+FLIGHT_FAILED_EXIT = 1  # fxt fly / fxt run: the flight could not be flown (no autopilot, link lost)
+NOT_A_LOG_EXIT = 3  # fxt replay: the file holds no MAVLink frame and is no ULog
+RERUN_DIFFERS_EXIT = 4  # fxt replay --rerun: the re-run does not reproduce the logged commands
+
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
     """``--help`` with every default that says something (not None, not an off switch) and the
     description and examples (the epilog) as written."""

@@ -13,6 +13,7 @@ from fxt_offboard.analysis.metrics import period_jitter
 from fxt_offboard.analysis.study import score_tlog
 from fxt_offboard.base.config import ConfigError
 from fxt_offboard.cli.common import (
+    FLIGHT_FAILED_EXIT,
     Progress,
     UserError,
     add_command,
@@ -28,7 +29,7 @@ from fxt_offboard.cli.common import (
 from fxt_offboard.control.gains import load_profile
 from fxt_offboard.mavlink.ports import udp_port_holder
 from fxt_offboard.mavlink.transport import endpoint_from_url
-from fxt_offboard.offboard.flight import FlightError, FlyOptions, fly_mission
+from fxt_offboard.offboard.flight import FlightError, FlyOptions, NoAutopilot, fly_mission
 from fxt_offboard.offboard.pilot import TAKEN_OVER_EXIT
 
 __all__ = ["add_parser", "add_flight_options", "run", "check_connect_url"]
@@ -134,10 +135,16 @@ def run(args: argparse.Namespace) -> int:
     try:
         out = fly_mission(mission, name[0], profile, options, args.connect.strip(), tlog,
                           progress=None if args.quiet else Progress(f"{name[0]} over MAVLink"), signing_key=key)
+    except NoAutopilot as exc:
+        if tlog is not None and tlog.is_file() and tlog.stat().st_size == 0:
+            tlog.unlink()  # (nothing was flown, nothing was heard: no empty tlog left behind)
+        print(f"fxt fly: {exc} on {args.connect.strip()}: start one (fxt sitl {args.mission} in another terminal, "
+              f"or PX4's SITL), or give its address with --connect", file=sys.stderr)
+        return FLIGHT_FAILED_EXIT
     except FlightError as exc:
         kept = f"; tlog kept: {tlog}" if tlog and tlog.exists() and tlog.stat().st_size else ""
         print(f"fxt fly: {exc}{kept}", file=sys.stderr)
-        return 1
+        return FLIGHT_FAILED_EXIT
     _print_outcome(out, mission, tlog)
     if not args.no_metrics and tlog is not None:
         try:

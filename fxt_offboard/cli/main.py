@@ -40,9 +40,10 @@ _EXAMPLES = """examples:
   fxt replay runs/step_z-afxtdobc-*.tlog --plot plots/
 
 Ctrl-C: simulate and compare keep (and print) the controllers that finished; run and fly land the
-vehicle, keep the tlog and report the flight as incomplete. Exit status: 0 done, 2 a mistake in the
-command or its files (one line on stderr), 5 (fly, run) the vehicle was taken from the offboard by a
-pilot, a ground station or a failsafe, 130 interrupted.
+vehicle, keep the tlog and report the flight as incomplete. Exit status: 0 done, 1 (fly, run) the
+flight could not be flown, 2 a mistake in the command or its files (one line on stderr), 3 (replay)
+not a log, 4 (replay --rerun) the re-run differs, 5 (fly, run) the vehicle was taken from the
+offboard by a pilot, a ground station or a failsafe, 130 interrupted.
 """
 
 

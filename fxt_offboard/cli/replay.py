@@ -24,7 +24,16 @@ from fxt_offboard.analysis.rerun import rerun
 from fxt_offboard.analysis.restream import restream_to_url
 from fxt_offboard.analysis.results import Results, run_block
 from fxt_offboard.base.config import ConfigError
-from fxt_offboard.cli.common import Progress, UserError, add_command, add_table_option, output_dir, output_file
+from fxt_offboard.cli.common import (
+    NOT_A_LOG_EXIT,
+    RERUN_DIFFERS_EXIT,
+    Progress,
+    UserError,
+    add_command,
+    add_table_option,
+    output_dir,
+    output_file,
+)
 from fxt_offboard.mavlink.tlog import TlogContents, read_tlog
 from fxt_offboard.mission import MetricWindows, Mission, load_mission, missions_dir
 
@@ -71,6 +80,10 @@ def run(args: argparse.Namespace) -> int:
     if is_ulog(path):
         return _ulog(args, path)
     contents = read_tlog(path)
+    if contents.stats.frames == 0:
+        print(f"fxt replay: error: {path}: not a tlog: no MAVLink frame in its {contents.stats.bytes_total:,} bytes "
+              f"(a ULog is read by its header; exit {NOT_A_LOG_EXIT})", file=sys.stderr)
+        return NOT_A_LOG_EXIT
     if args.to:
         return _restream(args, contents)
     if args.rerun:
@@ -82,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as exc:
             raise UserError(str(exc)) from None
         print(report.format())
-        return 0 if report.identical else 4
+        return 0 if report.identical else RERUN_DIFFERS_EXIT
     summary = replay.summarize(contents)
     print(replay.format_summary(summary))
     ours, why_not = _our_flight(args, contents, path) if summary.get("is_fxt") else (None, "no 'fxt meta' STATUSTEXTs")
@@ -160,11 +173,8 @@ def _mission_for(args: argparse.Namespace, name: str) -> Mission | None:
 
 
 def _damage_report(path: Path, contents: TlogContents) -> int:
-    """Say what was skipped; exit 3 only when the file held no MAVLink frame at all."""
+    """Say what was skipped (a file with no MAVLink frame at all never gets here)."""
     st = contents.stats
-    if st.frames == 0:
-        print(f"fxt replay: {path}: no MAVLink frames found ({st.bytes_total} bytes, not a tlog?)", file=sys.stderr)
-        return 3
     if st.bytes_skipped or st.truncated_tail or st.bad_crc:
         print(f"fxt replay: {path}: damaged log: {st.bytes_skipped} bytes skipped, {st.bad_crc} frames with a bad "
               f"CRC, {st.truncated_tail} bytes of truncated tail; all {st.frames} valid frames were used",

@@ -16,6 +16,7 @@ from fxt_offboard.analysis.results import Results
 from fxt_offboard.analysis.study import score_tlog
 from fxt_offboard.base.config import ConfigError
 from fxt_offboard.cli.common import (
+    FLIGHT_FAILED_EXIT,
     UserError,
     add_command,
     check_lockstep_rates,
@@ -103,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
         if r.returncode not in (0, 130, TAKEN_OVER_EXIT):
             kept = f"; tlog kept: {tlog}" if tlog.exists() else ""
             print(f"fxt run: the flight with {name} failed (exit {r.returncode}){kept}", file=sys.stderr)
-            return 1
+            return FLIGHT_FAILED_EXIT
         interrupted = r.returncode == 130
         taken = r.returncode == TAKEN_OVER_EXIT
         reason = "interrupted" if interrupted else ("taken over by the pilot or a failsafe" if taken else None)

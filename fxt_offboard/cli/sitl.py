@@ -135,11 +135,12 @@ def run(args: argparse.Namespace) -> int:
     port_free(args.bind, args.port, "--port")
     if not args.no_gcs:
         port_free(args.bind, args.gcs_port, "--gcs-port")
-    stop = {"flag": False}
+    stop = {"flag": False, "interrupted": False}
     events = EventPrinter() if not args.quiet else None
 
     def on_term(signum, frame):
         stop["flag"] = True
+        stop["interrupted"] = stop["interrupted"] or signum == signal.SIGINT
 
     def stop_or_watch() -> bool:
         if events is not None:
@@ -170,7 +171,7 @@ def run(args: argparse.Namespace) -> int:
               + _attack_counts(srv)
               + (f"; flight logs: {', '.join(str(p) for p in srv.ap.logger.files)}"
                  if srv.ap.logger is not None and srv.ap.logger.files else ""))
-    return 0
+    return 130 if stop["interrupted"] else 0  # (Ctrl-C, as every command; SIGTERM or --duration: 0)
 
 
 def _attack_counts(srv) -> str:

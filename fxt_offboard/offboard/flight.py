@@ -50,8 +50,8 @@ from fxt_offboard.offboard.predictor import DelayPredictor
 from fxt_offboard.offboard.rate_model import RATE_PARAMS, RateLoopGains, RateLoopModel
 from fxt_offboard.offboard.realtime import StaleState, StateGuard, realtime_priority
 
-__all__ = ["OffboardFlight", "FlyOptions", "FlightOutcome", "FlightError", "Phase", "fly_mission", "TLOG_FLUSH_S",
-           "TakenOver"]
+__all__ = ["OffboardFlight", "FlyOptions", "FlightOutcome", "FlightError", "NoAutopilot", "Phase", "fly_mission",
+           "TLOG_FLUSH_S", "TakenOver"]
 
 TLOG_FLUSH_S = 0.1  # a killed process loses at most this much wall time of its tlog
 
@@ -67,6 +67,10 @@ SPIN_S = 0.002  # lockstep: poll this long for the next state before blocking (w
 
 class FlightError(RuntimeError):
     """The flight could not be carried out (no autopilot, refused mode/arming, link lost)."""
+
+
+class NoAutopilot(FlightError):
+    """No autopilot answered on the link within ``FlyOptions.connect_timeout``."""
 
 
 class Phase(enum.Enum):
@@ -155,7 +159,7 @@ class OffboardFlight:
         t0 = c.clock.now()
         while c.heartbeat is None:
             if c.clock.now() - t0 > self.opt.connect_timeout:
-                raise FlightError(f"no autopilot heartbeat within {self.opt.connect_timeout:g} s")
+                raise NoAutopilot(f"no autopilot heartbeat within {self.opt.connect_timeout:g} s")
             c.wait(0.1)
             c.poll()
         dt = self.mission.control_dt

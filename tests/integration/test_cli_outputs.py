@@ -220,7 +220,7 @@ def test_the_sitl_says_what_happens_and_fly_prints_its_metrics(tmp_path):
     pos = [next(i for i, ln in enumerate(lines) if e in ln) for e in events]
     assert pos == sorted(pos), text
     assert "Ctrl-C to stop" in next(ln for ln in lines if "flight over" in ln)
-    assert sitl.returncode == 0 and "Traceback" not in err
+    assert sitl.returncode == 130 and "Traceback" not in err  # (stopped by Ctrl-C: 130, as every command)
     # and it named the flight log it wrote (PX4's layout under --log-dir) when it stopped
     (ulg,) = (tmp_path / "logs").rglob("*.ulg")
     assert str(ulg) in text and ulg.stat().st_size > 1000

@@ -95,9 +95,10 @@ class TlogReader:
             log.error("tlog byte accounting off: kept %d + skipped %d + tail %d != %d", kept,
                       st.bytes_skipped, st.truncated_tail, st.bytes_total)
         name = str(self.path) if self.path is not None else "<bytes>"
-        if not st.clean:
-            log.warning("%s: %d frames kept; skipped %d bytes in %d resyncs, %d bad CRC, %d-byte truncated tail",
-                        name, st.frames, st.bytes_skipped, st.resyncs, st.bad_crc, st.truncated_tail)
+        if not st.clean:  # (no frame at all is not a damaged tlog but no tlog: the caller says so, INFO here)
+            log.log(logging.WARNING if st.frames else logging.INFO,
+                    "%s: %d frames kept; skipped %d bytes in %d resyncs, %d bad CRC, %d-byte truncated tail",
+                    name, st.frames, st.bytes_skipped, st.resyncs, st.bad_crc, st.truncated_tail)
         log.debug("%s: %d frames indexed in %.3f s", name, len(contents), time.perf_counter() - t0)
         del self._d
         return contents

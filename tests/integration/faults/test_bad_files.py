@@ -208,11 +208,11 @@ def test_tlog_without_any_frame_exits_3(tmp_path, kind):
     path.write_bytes(_damaged(b"", kind))
     # When `fxt replay` reads it
     r = fxt("replay", str(path), timeout=60)
-    # Then it exits 3 saying no MAVLink frame was found in that file; no traceback
+    # Then it exits 3 (README, "Exit status") in one line saying no MAVLink frame is in that file,
+    # and prints no summary of an empty log; no traceback
     assert r.returncode == 3, (r.returncode, r.stderr[-800:])
-    assert "Traceback" not in r.stderr
-    ours = [ln for ln in stderr_lines(r.stderr) if ln.startswith("fxt replay:")]
-    assert len(ours) == 1 and str(path) in ours[0] and "no MAVLink frames" in ours[0], r.stderr
+    assert r.stderr.count("\n") == 1 and r.stdout == "", (r.stdout, r.stderr)
+    assert str(path) in r.stderr and "not a tlog: no MAVLink frame" in r.stderr, r.stderr
 
 
 @pytest.mark.parametrize("kind", ["missing", "directory"])

@@ -89,6 +89,21 @@ def test_fly_listening_on_a_used_port_names_the_holder(held_port):
     _one_line(r, f"port {held_port} is in use", f"pid {os.getpid()}")
 
 
+@pytest.mark.slow
+def test_fly_with_no_autopilot_names_the_url_and_what_to_start(tmp_path):
+    # Given nothing at all on a free loopback port
+    (port,) = free_udp_ports(1)
+    tlog = tmp_path / "f.tlog"
+    # When `fxt fly` listens there for an autopilot (it waits 10 s)
+    r = fxt("fly", "hover", "--connect", f"udpin:127.0.0.1:{port}", "--tlog", str(tlog), "-q", timeout=120)
+    # Then it exits 1 (the flight could not be flown) in one line naming the URL and what to start,
+    # and leaves no empty tlog behind
+    assert r.returncode == 1 and "Traceback" not in r.stderr, (r.returncode, r.stderr[-800:])
+    (line,) = stderr_lines(r.stderr)
+    assert f"udpin:127.0.0.1:{port}" in line and "fxt sitl hover" in line and "--connect" in line, line
+    assert not tlog.exists()
+
+
 def test_a_connection_url_without_a_scheme_suggests_udpin():
     # When `fxt fly` is given HOST:PORT without udpin:/udpout:
     r = fxt("fly", "hover", "--connect", "127.0.0.1:14540", timeout=60)
