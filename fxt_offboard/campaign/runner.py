@@ -27,6 +27,7 @@ from dask.distributed import Client, LocalCluster, as_completed
 
 from fxt_offboard.analysis.batch import Run, fly_batch
 from fxt_offboard.base.config import ConfigError
+from fxt_offboard.campaign import worker_setup
 from fxt_offboard.campaign.rows import row_of
 from fxt_offboard.campaign.spec import Campaign, RunSpec, batches, expand
 from fxt_offboard.control.gains import load_profile
@@ -145,7 +146,8 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Client]:
         return
     n = workers or os.cpu_count() or 1
     with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                      silence_logs=logging.ERROR) as cluster, Client(cluster) as client:
+                      silence_logs=logging.ERROR, preload=[worker_setup.__name__]) as cluster, \
+            Client(cluster) as client:
         yield client
 
 

@@ -31,17 +31,28 @@ def add_parser(sub) -> None:
 
 
 class _Progress:
-    """Runs done, runs/s and the time left: a rewritten line on a terminal, one summary line otherwise."""
+    """Runs done, runs/s and the time left: a rewritten line on a terminal, otherwise a line every
+    :data:`LINE_EVERY_S` seconds (and the last)."""
+
+    LINE_EVERY_S = 5.0
 
     def __init__(self, quiet: bool):
         self.quiet, self.tty = quiet, sys.stderr.isatty()
+        self._said = 0.0
+        self.done = 0
 
     def __call__(self, done: int, total: int, secs: float) -> None:
-        if self.quiet or not self.tty:
+        self.done = done
+        if self.quiet:
             return
         rate = done / secs if secs > 0 else 0.0
         eta = (total - done) / rate if rate > 0 else float("inf")
-        print(f"\r{done}/{total} runs, {rate:.1f} runs/s, {eta:.0f} s left   ", end="", file=sys.stderr, flush=True)
+        text = f"{done}/{total} runs, {rate:.1f} runs/s, {eta:.0f} s left"
+        if self.tty:
+            print(f"\r{text}   ", end="", file=sys.stderr, flush=True)
+        elif secs - self._said >= self.LINE_EVERY_S or done == total:
+            self._said = secs
+            print(text, file=sys.stderr, flush=True)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -55,9 +66,16 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--workers: expected a number >= 1, got {args.workers}")
     out = output_dir(args.out or Path("campaigns") / camp.name, "--out")
     prog = _Progress(args.quiet)
-    res = run_campaign(camp, out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
-                       progress=prog, on_dashboard=None if args.quiet else
-                       (lambda link: print(f"Dask dashboard: {link}", file=sys.stderr)))
+    try:
+        res = run_campaign(camp, out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
+                           progress=prog, on_dashboard=None if args.quiet else
+                           (lambda link: print(f"Dask dashboard: {link}", file=sys.stderr)))
+    except KeyboardInterrupt:
+        if prog.tty and not args.quiet:
+            print(file=sys.stderr)
+        print(f"fxt campaign: interrupted, finished batches kept; the rest: fxt campaign {args.campaign} "
+              f"--out {out} --resume", file=sys.stderr)
+        return 130
     if prog.tty and not args.quiet:
         print(file=sys.stderr)
     files = campaign_report(camp, out, command_line())

@@ -146,6 +146,31 @@ def test_a_killed_client_resumes_and_the_table_is_the_same(tmp_path):
     assert _rows(out) == _rows(ref)
 
 
+def test_ctrl_c_mid_campaign_is_one_line_naming_resume_and_the_resume_completes_it(tmp_path):
+    # Given the client and its workers in one process group, as in a terminal, flying the 100 s
+    # paper mission one run a batch
+    src = _write(tmp_path, SMALL.replace("batch_size = 4", "batch_size = 1").replace('"step_z"', '"paper_steps"'))
+    out = tmp_path / "interrupted"
+    p = subprocess.Popen([sys.executable, "-m", "fxt_offboard.cli", "campaign", str(src), "--out", str(out),
+                          "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and len(list((out / "batches").glob("*.parquet"))) < 1:
+        time.sleep(0.01)
+    # When Ctrl-C reaches the whole group after its first batch
+    os.killpg(p.pid, signal.SIGINT)
+    _, stderr = p.communicate(timeout=120)
+    # Then it exits 130 with one line naming --resume: no traceback, no worker's own lines
+    ours = [ln for ln in stderr.splitlines() if not ln.startswith("Dask dashboard") and "runs/s" not in ln]
+    assert p.returncode == 130 and "Traceback" not in stderr, stderr
+    assert len(ours) == 1 and "interrupted" in ours[0] and "--resume" in ours[0], stderr
+    # and the resume it names flies what is missing, keeping what was finished
+    kept = len(list((out / "batches").glob("*.parquet")))
+    assert kept >= 1 and not (out / RUNS).exists()
+    r = _fxt("campaign", str(src), "--out", str(out), "--resume", "-q")
+    assert r.returncode == 0 and f"{kept} kept" in r.stdout and len(_rows(out)) == 12, r.stderr
+
+
 def test_a_worker_killed_mid_campaign_does_not_lose_the_campaign(tmp_path):
     camp = load_campaign(_write(tmp_path, SMALL.replace("batch_size = 4", "batch_size = 1").replace(
         "samples = 3", "samples = 6")))
