@@ -4,6 +4,7 @@ held-out campaigns (docs/tuning.md)."""
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from fxt_offboard.campaign.spec import load_campaign
@@ -26,13 +27,14 @@ def add_parser(sub) -> None:
     s.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: tuning/evaluation)")
     s.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler; default: an embedded LocalCluster")
     s.add_argument("--workers", type=int, metavar="N", help="LocalCluster workers (default: one per core)")
+    s.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     s.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     # the campaign engine (Dask, numba) is imported here, not with the CLI: every other command
     # would pay for it at start-up
-    from fxt_offboard.tuning.evaluate import evaluate_profiles, pairs, write_evaluation
+    from fxt_offboard.tuning.evaluate import Cell, evaluate_profiles, pairs, write_evaluation
 
     if args.workers is not None and args.workers < 1:
         raise UserError(f"--workers: expected a number >= 1, got {args.workers}")
@@ -45,7 +47,12 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--test: campaigns with the same name {names}; give each its own [campaign] name")
     pairs(args.profiles, ctrls)  # (a profile that does not load fails before any folder is made)
     out = output_dir(args.out or Path("tuning") / "evaluation", "--out")
-    cells = evaluate_profiles(camps, args.profiles, ctrls, args.scheduler, args.workers)
+    def progress(done: int, total: int, cell: Cell) -> None:
+        print(f"{done}/{total}: {cell.controller} {cell.profile} on {cell.campaign}: objective "
+              f"{cell.objective.value:.4g}", file=sys.stderr, flush=True)
+
+    cells = evaluate_profiles(camps, args.profiles, ctrls, args.scheduler, args.workers,
+                              progress=None if args.quiet else progress)
     files = write_evaluation(cells, names, out)
     print(files[1].read_text(), end="")
     print(", ".join(str(p) for p in files))

@@ -8,7 +8,7 @@ from __future__ import annotations
 import json
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,12 +47,19 @@ def pairs(profiles: Sequence[str], controllers: Sequence[str]) -> list[tuple[str
 
 
 def evaluate_profiles(campaigns: Sequence[Campaign], profiles: Sequence[str], controllers: Sequence[str],
-                      scheduler: str | None = None, workers: int | None = None) -> list[Cell]:
-    """Every (controller, profile) of :func:`pairs` on every campaign, all submitted at once."""
+                      scheduler: str | None = None, workers: int | None = None,
+                      progress: Callable[[int, int, Cell], None] | None = None) -> list[Cell]:
+    """Every (controller, profile) of :func:`pairs` on every campaign, all submitted at once;
+    ``progress(done, total, cell)`` as each cell is scored."""
     todo = pairs(profiles, controllers)
     with dask_client(scheduler, workers) as client:
         jobs = [(camp, c, name, submit(client, camp, c, ref)) for camp in campaigns for c, ref, name in todo]
-        return [Cell(c, name, camp.name, score(fs)[0]) for camp, c, name, fs in jobs]
+        cells = []
+        for camp, c, name, fs in jobs:
+            cells.append(Cell(c, name, camp.name, score(fs)[0]))
+            if progress is not None:
+                progress(len(cells), len(jobs), cells[-1])
+        return cells
 
 
 def _fmt(x: float, scale: float = 1.0, digits: int = 4) -> str:

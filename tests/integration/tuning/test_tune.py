@@ -85,6 +85,8 @@ def test_a_tiny_study_end_to_end_writes_a_profile_that_loads_and_flies_its_recor
     got = {(c["controller"], c["profile"]): c["value"] for c in cells}
     assert got == {("bc", "recommended"): start.value, ("bc", "tuned-bc"): tuned.value}
     assert "| bc | tuned-bc |" in r.stdout
+    # with a progress line per profile scored (-q: none)
+    assert [ln.split(":")[0] for ln in r.stderr.splitlines() if "objective" in ln] == ["1/2", "2/2"], r.stderr
     # When the finished study is asked again, with a validation campaign of other draws
     (tmp_path / "val.toml").write_text(TINY.replace('name = "tiny"', 'name = "val"').replace("seed = 3", "seed = 4"))
     r = _fxt("tune", "bc", "--train", "tiny.toml", "--trials", "4", "--workers", "1", "--seed", "2", "--out", "sel",
