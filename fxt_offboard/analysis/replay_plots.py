@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 import os
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -272,7 +273,7 @@ def _plot_setpoints(contents: TlogContents, t0: int, marks: ModeMarks, path: Pat
 
 
 def write_generic_plots(contents: TlogContents, out_dir: str | os.PathLike[str],
-                        summary: dict | None = None) -> list[Path]:
+                        summary: dict | None = None, on_figure: Callable[[Path], None] | None = None) -> list[Path]:
     """PNG figures vs time of any tlog; a figure is skipped when its messages are absent.
 
     ``position_ned.png`` (LOCAL_POSITION_NED), else ``position_global.png`` (GLOBAL_POSITION_INT in
@@ -281,8 +282,8 @@ def write_generic_plots(contents: TlogContents, out_dir: str | os.PathLike[str],
     servo1..8 and/or ACTUATOR_OUTPUT_STATUS), ``setpoints.png`` (ATTITUDE_TARGET, SET_ATTITUDE_TARGET,
     SET_ACTUATOR_CONTROL_TARGET, NAV_CONTROLLER_OUTPUT, whichever are present). Autopilot mode
     changes are dashed vertical lines (labelled), arm/disarm dotted. Time is seconds since the log
-    start. ``summary`` (from :func:`summarize` of the same contents) saves recomputing the modes.
-    Returns the paths written.
+    start. ``summary`` (from :func:`summarize` of the same contents) saves recomputing the modes;
+    ``on_figure(path)`` after each figure is written (progress). Returns the paths written.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -300,5 +301,7 @@ def write_generic_plots(contents: TlogContents, out_dir: str | os.PathLike[str],
         p = fn(contents, t0, marks, out / name) if name else fn(contents, t0, marks, out)
         if p is not None:
             paths.append(p)
+            if on_figure is not None:
+                on_figure(p)
     log.info("wrote %d generic figure(s) to %s", len(paths), out)
     return paths

@@ -103,8 +103,11 @@ def run(args: argparse.Namespace) -> int:
         # matplotlib costs about half a second of start-up: only --plot pays it
         from fxt_offboard.analysis.replay_plots import write_generic_plots
 
-        paths = write_generic_plots(contents, args.plot, summary)
+        say = (lambda text: None) if args.quiet else (lambda text: print(text, file=sys.stderr, flush=True))
+        say(f"drawing the figures into {args.plot} ...")
+        paths = write_generic_plots(contents, args.plot, summary, on_figure=lambda p: say(f"  {p.name}"))
         if ours is not None:
+            say("  the flight's own figures ...")
             paths += ours.plot(args.plot)
         print(f"{len(paths)} plots written to {args.plot}: {', '.join(p.name for p in paths)}")
     if args.csv:
