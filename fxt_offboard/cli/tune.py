@@ -84,10 +84,20 @@ def run(args: argparse.Namespace) -> int:
     cfg = TuneConfig(ctrl, load_schema(ctrl, args.schema), camp, args.trials, args.storage, args.study,
                      args.sampler, args.seed, args.in_flight)
     validation = load_campaign(args.validate) if args.validate else None
+    from optuna.exceptions import StorageInternalError
+    from sqlalchemy.exc import SQLAlchemyError
+
     check_storage(args.storage)
     out = output_dir(args.out or Path("tuning") / ctrl, "--out")
     logging.getLogger("optuna").setLevel(logging.WARNING)  # (the trials are reported below, one line each)
-    res = tune(cfg, out, args.scheduler, args.workers, command_line(), _progress(args.quiet), validation, args.top)
+    try:
+        res = tune(cfg, out, args.scheduler, args.workers, command_line(), _progress(args.quiet), validation,
+                   args.top)
+    except (StorageInternalError, SQLAlchemyError) as exc:
+        cause = exc.__cause__ or exc
+        raise UserError(f"--storage {args.storage}: the study database stopped answering mid-study "
+                        f"({type(cause).__name__}: {str(cause).splitlines()[0][:120]}); the trials told so far "
+                        "are kept: run the same command again to resume") from None
     o = res.objective
     if res.selection is not None:
         sel = res.selection

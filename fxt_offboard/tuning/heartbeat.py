@@ -118,11 +118,18 @@ class Heartbeat:
             self._ids.pop(number, None)
 
     def _beat(self) -> None:
+        failing = False  # (one warning per outage, not one a second)
         while not self._stop.wait(HEARTBEAT_INTERVAL_S):
             with self._lock:
                 ids = list(self._ids.values())
             for trial_id in ids:
                 try:
                     self._storage.record_heartbeat(trial_id)
-                except SQLAlchemyError as exc:  # a busy or unreachable database: beat again next time
-                    log.warning("heartbeat of trial id %d not recorded: %s", trial_id, exc)
+                    failing = False
+                except (SQLAlchemyError, optuna.exceptions.StorageInternalError) as exc:
+                    # a busy or unreachable database (Optuna wraps the driver's error): beat again next time
+                    if not failing:
+                        cause = exc.__cause__ or exc
+                        log.warning("heartbeats not recorded while the database does not answer: %s",
+                                    str(cause).splitlines()[0])
+                    failing = True

@@ -144,3 +144,43 @@ def _safe_finished(db: Path) -> list:
         return _finished(db, "bc-tiny")
     except KeyError:  # the study is not created yet
         return []
+
+
+@pytest.mark.slow
+def test_a_study_database_locked_mid_study_is_one_line_and_the_study_resumes(tmp_path):
+    import sqlite3
+
+    # Given a long study under way on SQLite
+    (tmp_path / "tiny.toml").write_text(TINY)
+    db = tmp_path / "study.db"
+    cmd = [sys.executable, "-m", "fxt_offboard.cli", "tune", "bc", "--train", "tiny.toml", "--trials", "500",
+           "--workers", "1", "--storage", f"sqlite:///{db}", "--out", "out"]
+    p = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 240
+        done = 0
+        while time.monotonic() < deadline and done < 2:
+            time.sleep(0.2)
+            if db.exists():
+                with sqlite3.connect(db, timeout=30) as con:
+                    done = con.execute("SELECT COUNT(*) FROM trials WHERE state = 'COMPLETE'").fetchone()[0]
+        assert done >= 2, "the study never got going"
+        # When another process holds the database locked for longer than SQLite waits
+        con = sqlite3.connect(db, isolation_level=None, timeout=30)
+        con.execute("BEGIN EXCLUSIVE")
+        try:
+            _, err = p.communicate(timeout=120)
+        finally:
+            con.execute("ROLLBACK")
+            con.close()
+    finally:
+        if p.poll() is None:
+            p.kill()
+            p.wait()
+    # Then tune stops with one error line naming the database and how to resume, exit 2, no traceback
+    assert p.returncode == 2 and "Traceback" not in err, err[-3000:]
+    errors = [ln for ln in err.splitlines() if ln.startswith("fxt tune: error:")]
+    assert len(errors) == 1 and str(db) in errors[0] and "run the same command again" in errors[0], err[-2000:]
+    # and the trials told before the lock are kept in the study
+    study = optuna.load_study(study_name="bc-tiny", storage=f"sqlite:///{db}")
+    assert len(study.get_trials(states=(TrialState.COMPLETE,))) >= done
