@@ -102,8 +102,11 @@ def _manifest(camp: Campaign, n_runs: int, n_batches: int) -> dict:
             "digest": camp.digest, "runs": n_runs, "batch_size": camp.batch_size, "batches": n_batches}
 
 
-def _prepare(camp: Campaign, out: Path, n_runs: int, n_batches: int, resume: bool) -> set[int]:
-    """The batches already done (resume), after checking the folder belongs to this campaign."""
+def _prepare(camp: Campaign, out: Path, n_runs: int, parts: list[list[RunSpec]], resume: bool) -> set[int]:
+    """The batches already done (resume), after checking the folder belongs to this campaign: a batch
+    file is kept when it can be read and holds exactly its batch's runs (a file copied over another,
+    or cut short, is flown again)."""
+    n_batches = len(parts)
     (out / BATCH_DIR).mkdir(parents=True, exist_ok=True)
     man_path = out / MANIFEST
     want = _manifest(camp, n_runs, n_batches)
@@ -125,10 +128,15 @@ def _prepare(camp: Campaign, out: Path, n_runs: int, n_batches: int, resume: boo
         p = _batch_path(out, i)
         if p.exists():
             try:
-                pq.read_metadata(p)
-                done.add(i)
-            except (OSError, pa.ArrowException):
+                runs = pq.read_table(p, columns=["run"]).column("run").to_pylist()
+            except (OSError, pa.ArrowException, KeyError):
                 log.warning("%s is damaged: flying it again", p)
+                continue
+            if runs != [spec.index for spec in parts[i]]:
+                log.warning("%s holds runs %s, not its batch's %d-%d: flying it again", p,
+                            f"{runs[:3]}{'...' if len(runs) > 3 else ''}", parts[i][0].index, parts[i][-1].index)
+                continue
+            done.add(i)
     return done
 
 
@@ -158,7 +166,7 @@ def run_campaign(camp: Campaign, out: Path, scheduler: str | None = None, worker
     specs = expand(camp)
     parts = batches(specs, camp.batch_size)
     out = Path(out)
-    done = _prepare(camp, out, len(specs), len(parts), resume)
+    done = _prepare(camp, out, len(specs), parts, resume)
     todo = [i for i in range(len(parts)) if i not in done]
     t0 = time.perf_counter()
     n_done = sum(len(parts[i]) for i in done)
@@ -187,7 +195,11 @@ def run_campaign(camp: Campaign, out: Path, scheduler: str | None = None, worker
 def read_batches(out: Path, n_batches: int) -> pa.Table:
     """Every batch file in run order, one table."""
     tables = [pq.read_table(_batch_path(out, i)) for i in range(n_batches)]
-    table = pa.concat_tables(tables, promote_options="default")
+    try:
+        table = pa.concat_tables(tables, promote_options="default")
+    except pa.ArrowException as exc:  # (a batch file of another column type, written by something else)
+        raise ConfigError(str(out / BATCH_DIR), "", "batch files of one schema (as the campaign writes them)",
+                          str(exc).splitlines()[0][:160]) from None
     return table.sort_by("run")
 
 

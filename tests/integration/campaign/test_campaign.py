@@ -252,3 +252,38 @@ def test_a_separately_started_scheduler_and_two_workers_give_the_same_table(tmp_
             except subprocess.TimeoutExpired:
                 p.kill()
     assert pq.read_table(tmp_path / "remote" / RUNS).equals(pq.read_table(tmp_path / "local" / RUNS))
+
+
+def test_a_batch_file_that_is_not_its_batch_is_flown_again_on_resume(tmp_path, caplog):
+    # Given a finished campaign whose batch 2 was overwritten by a copy of batch 0
+    src = _write(tmp_path)
+    out = tmp_path / "c"
+    run_campaign(load_campaign(src), out, workers=1)
+    ref = _rows(out)
+    batch = sorted((out / "batches").glob("*.parquet"))
+    batch[2].write_bytes(batch[0].read_bytes())
+    # When it is resumed, Then the copy is named and flown again, and the table is the campaign's
+    res = run_campaign(load_campaign(src), out, workers=1, resume=True)
+    assert res.batches_flown == 1 and res.batches_reused == 2
+    assert any("not its batch's" in r.getMessage() for r in caplog.records)
+    assert _rows(out) == ref and sorted(r["run"] for r in _rows(out)) == list(range(12))
+
+
+def test_a_batch_file_of_another_schema_is_one_line_on_resume(tmp_path):
+    import pyarrow as pa
+
+    # Given a finished campaign whose batch 1 was rewritten with a metric column as text
+    src = _write(tmp_path)
+    out = tmp_path / "c"
+    run_campaign(load_campaign(src), out, workers=1)
+    path = sorted((out / "batches").glob("*.parquet"))[1]
+    table = pq.read_table(path)
+    col = next(n for n in table.column_names if n.startswith("rmse"))
+    table = table.set_column(table.column_names.index(col), col, pa.array([str(v) for v in table[col].to_pylist()]))
+    pq.write_table(table, path)
+    (out / RUNS).unlink()
+    # When it is resumed, Then one line names the batch folder, exit 2, no traceback
+    r = _fxt("campaign", str(src), "--out", str(out), "--resume", "-q")
+    assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr[-2000:]
+    (line,) = r.stderr.strip().splitlines()
+    assert "batches" in line and "one schema" in line, line
