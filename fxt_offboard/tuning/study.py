@@ -13,6 +13,7 @@ heartbeat (:mod:`fxt_offboard.tuning.heartbeat`, grace period 3 s).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import logging
 import time
@@ -31,7 +32,7 @@ from fxt_offboard.base.config import ConfigError
 from fxt_offboard.campaign.spec import Campaign
 from fxt_offboard.control.gains import Profile, load_profile, profile_path
 from fxt_offboard.mission.loader import missions_dir
-from fxt_offboard.tuning.heartbeat import Heartbeat, fail_stale, heartbeat_storage
+from fxt_offboard.tuning.heartbeat import HEARTBEAT_INTERVAL_S, Heartbeat, fail_stale, heartbeat_storage
 from fxt_offboard.tuning.objective import FAILURE_COST, SAT_WEIGHT, objective, run_failed, submit_specs, training_specs
 from fxt_offboard.tuning.schema import SearchSpace
 
@@ -151,6 +152,19 @@ def finished_trials(study: optuna.Study) -> int:
     return len(study.get_trials(deepcopy=False, states=_DONE))
 
 
+def _room(study: optuna.Study, cfg: TuneConfig) -> bool:
+    """Whether the budget has room for one more trial: the finished trials and the running ones of
+    every process on the database count (two ``fxt tune`` on one study share its budget, not double
+    it). A killed process's trials hold no room once they are stale: failed before the count is final."""
+    def count() -> int:
+        return len(study.get_trials(deepcopy=False, states=(*_DONE, TrialState.RUNNING)))
+
+    if count() < cfg.trials:
+        return True
+    fail_stale(study)
+    return count() < cfg.trials
+
+
 def open_study(cfg: TuneConfig, base: Profile) -> optuna.Study:
     """Create or load the study (load: check it tunes the same controller on the same campaign)."""
     if cfg.sampler not in SAMPLERS:
@@ -230,44 +244,38 @@ def _best(study: optuna.Study) -> float | None:
 def run_study(cfg: TuneConfig, client: Client, study: optuna.Study | None = None,
               progress: Callable[[TrialReport], None] | None = None) -> TuneResult:
     """Fly the remaining trials of ``study`` (default: :func:`open_study`) on ``client``; interrupted,
-    its unfinished trials are failed."""
+    its unfinished trials are failed. The budget is the study's, shared with any other process on
+    the database (:func:`_room`): when only others' running trials stand between the study and its
+    budget, it waits for them (a live process's finish, a killed one's go stale and leave room)."""
     base = load_profile(cfg.base_profile)
     study = open_study(cfg, base) if study is None else study
-    done0 = finished_trials(study)
-    todo = max(0, cfg.trials - done0)
     n_flight = cfg.in_flight or (sum(client.nthreads().values()) + 1)
     ac = as_completed()
     owner: dict[str, int] = {}  # future key -> trial number
     pending: dict[int, _Pending] = {}  # trial number -> its flights
-    t0, asked, flown = time.perf_counter(), 0, 0
+    t0, flown = time.perf_counter(), 0
+
+    def launch() -> None:
+        _launch(cfg, study, base, client, ac, owner, pending, hb)
+
     with Heartbeat(_storage(cfg.storage), study) as hb:
         try:
-            while asked < todo and len(pending) < n_flight:
-                _launch(cfg, study, base, client, ac, owner, pending, hb)
-                asked += 1
-            for fut in ac:
-                p = pending.get(owner.pop(fut.key, -1))
-                if p is None or fut.cancelled():
-                    continue
-                rows = fut.result()
-                p.rows.extend(rows)
-                p.left -= 1
-                bad = any(run_failed(r) for r in rows)
-                if not (bad or p.left == 0):
-                    continue
-                del pending[p.trial.number]
-                state, value = _finish(study, p, pruned=bad)
-                hb.discard(p.trial)
-                if state == "failed":
-                    asked -= 1  # not finished: another trial in its place
-                else:
-                    flown += 1
-                    if progress is not None:
-                        progress(TrialReport(p.trial.number, state, value, _best(study), done0 + flown, cfg.trials,
-                                             time.perf_counter() - t0))
-                if asked < todo:
-                    _launch(cfg, study, base, client, ac, owner, pending, hb)
-                    asked += 1
+            while True:
+                while len(pending) < n_flight and _room(study, cfg):
+                    launch()
+                for fut in ac:
+                    report = _collect(study, fut, owner, pending, hb)
+                    if report is not None:
+                        flown += 1
+                        if progress is not None:
+                            progress(dataclasses.replace(report, done=finished_trials(study), total=cfg.trials,
+                                                         elapsed_s=time.perf_counter() - t0))
+                    if _room(study, cfg):
+                        launch()
+                if finished_trials(study) >= cfg.trials or not study.get_trials(deepcopy=False,
+                                                                                  states=(TrialState.RUNNING,)):
+                    break
+                time.sleep(HEARTBEAT_INTERVAL_S)  # others' running trials hold the rest of the budget
         finally:
             for p in pending.values():
                 for f in p.futures:
@@ -275,3 +283,24 @@ def run_study(cfg: TuneConfig, client: Client, study: optuna.Study | None = None
                 study.tell(p.trial, state=TrialState.FAIL, skip_if_finished=True)
         fail_stale(study)  # a killed process's trials, once the grace period has passed
     return TuneResult(study, finished_trials(study), flown, time.perf_counter() - t0)
+
+
+def _collect(study: optuna.Study, fut: Any, owner: dict, pending: dict, hb: Heartbeat) -> TrialReport | None:
+    """One finished flight batch: its trial told once all its batches are in (or pruned at its
+    first failed run); the trial's report, or None while it waits or when another process failed it
+    as stale meanwhile (a failed trial leaves room for another in its place)."""
+    p = pending.get(owner.pop(fut.key, -1))
+    if p is None or fut.cancelled():
+        return None
+    rows = fut.result()
+    p.rows.extend(rows)
+    p.left -= 1
+    bad = any(run_failed(r) for r in rows)
+    if not (bad or p.left == 0):
+        return None
+    del pending[p.trial.number]
+    state, value = _finish(study, p, pruned=bad)
+    hb.discard(p.trial)
+    if state == "failed":
+        return None
+    return TrialReport(p.trial.number, state, value, _best(study), 0, 0, 0.0)

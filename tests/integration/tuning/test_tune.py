@@ -184,3 +184,23 @@ def test_a_study_database_locked_mid_study_is_one_line_and_the_study_resumes(tmp
     # and the trials told before the lock are kept in the study
     study = optuna.load_study(study_name="bc-tiny", storage=f"sqlite:///{db}")
     assert len(study.get_trials(states=(TrialState.COMPLETE,))) >= done
+
+
+@pytest.mark.slow
+def test_two_tunes_on_one_study_share_its_budget(tmp_path):
+    # Given one study database and two fxt tune processes started on it at once, each asked for 6
+    (tmp_path / "tiny.toml").write_text(TINY)
+    db = tmp_path / "shared.db"
+    cmd = [sys.executable, "-m", "fxt_offboard.cli", "tune", "bc", "--train", "tiny.toml", "--trials", "6",
+           "--workers", "1", "--storage", f"sqlite:///{db}", "-q"]
+    first = subprocess.run([*cmd, "--out", "a", "--trials", "1"], cwd=tmp_path, capture_output=True, text=True,
+                           timeout=240)  # (the study made once, so that both open it)
+    assert first.returncode == 0, first.stderr[-2000:]
+    procs = [subprocess.Popen([*cmd, "--out", out], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                              text=True) for out in ("b", "c")]
+    errs = [p.communicate(timeout=300)[1] for p in procs]
+    # When both have finished, Then the study holds the 6 trials asked for, not 12
+    assert [p.returncode for p in procs] == [0, 0], [e[-1500:] for e in errs]
+    study = optuna.load_study(study_name="bc-tiny", storage=f"sqlite:///{db}")
+    done = study.get_trials(states=(TrialState.COMPLETE, TrialState.PRUNED))
+    assert len(done) == 6, [t.state for t in study.trials]
