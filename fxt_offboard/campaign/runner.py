@@ -13,6 +13,7 @@ for the first), never a lost batch.
 from __future__ import annotations
 
 import contextlib
+import fcntl
 import json
 import logging
 import os
@@ -38,6 +39,7 @@ __all__ = ["CampaignResult", "run_campaign", "fly_specs", "read_runs", "MANIFEST
 log = logging.getLogger(__name__)
 
 MANIFEST = "manifest.json"
+LOCK = ".lock"  # held (flock) by the process flying the folder, its pid inside
 RUNS = "runs.parquet"
 BATCH_DIR = "batches"
 ProgressFn = Callable[[int, int, float], None]  # (runs done, runs in all, seconds so far)
@@ -140,6 +142,29 @@ def _prepare(camp: Campaign, out: Path, n_runs: int, parts: list[list[RunSpec]],
     return done
 
 
+@contextlib.contextmanager
+def _folder_lock(out: Path) -> Iterator[None]:
+    """The folder's lock for the whole campaign: a second ``fxt campaign`` on it (which would fly
+    the same batches again) is refused in one ConfigError naming the process that flies it."""
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / LOCK, "a+") as fh:
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            fh.seek(0)
+            holder = fh.read().strip() or "another process"
+            raise ConfigError(str(out), "", "a campaign folder no other fxt campaign is flying",
+                              f"being flown by pid {holder}") from None
+        fh.seek(0)
+        fh.truncate()
+        fh.write(str(os.getpid()))
+        fh.flush()
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
 def _batch_path(out: Path, i: int) -> Path:
     return out / BATCH_DIR / f"batch-{i:06d}.parquet"
 
@@ -162,10 +187,17 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Client]:
 def run_campaign(camp: Campaign, out: Path, scheduler: str | None = None, workers: int | None = None,
                  resume: bool = False, progress: ProgressFn | None = None,
                  on_dashboard: Callable[[str], None] | None = None) -> CampaignResult:
-    """Fly every run of ``camp`` into ``out`` (batch files, manifest, ``runs.parquet``)."""
+    """Fly every run of ``camp`` into ``out`` (batch files, manifest, ``runs.parquet``), holding the
+    folder's lock (:func:`_folder_lock`) throughout."""
+    out = Path(out)
+    with _folder_lock(out):
+        return _fly_campaign(camp, out, scheduler, workers, resume, progress, on_dashboard)
+
+
+def _fly_campaign(camp: Campaign, out: Path, scheduler: str | None, workers: int | None, resume: bool,
+                  progress: ProgressFn | None, on_dashboard: Callable[[str], None] | None) -> CampaignResult:
     specs = expand(camp)
     parts = batches(specs, camp.batch_size)
-    out = Path(out)
     done = _prepare(camp, out, len(specs), parts, resume)
     todo = [i for i in range(len(parts)) if i not in done]
     t0 = time.perf_counter()

@@ -287,3 +287,28 @@ def test_a_batch_file_of_another_schema_is_one_line_on_resume(tmp_path):
     assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr[-2000:]
     (line,) = r.stderr.strip().splitlines()
     assert "batches" in line and "one schema" in line, line
+
+
+def test_a_second_campaign_on_a_folder_being_flown_is_one_line(tmp_path):
+    # Given a campaign being flown into a folder (the 100 s paper mission, one run a batch)
+    src = _write(tmp_path, SMALL.replace("batch_size = 4", "batch_size = 1").replace('"step_z"', '"paper_steps"'))
+    out = tmp_path / "c"
+    p = subprocess.Popen([sys.executable, "-m", "fxt_offboard.cli", "campaign", str(src), "--out", str(out),
+                          "--workers", "1", "-q"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                         start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not (out / "manifest.json").exists():
+            time.sleep(0.05)
+        # When a second one is started on the same folder with --resume
+        r = _fxt("campaign", str(src), "--out", str(out), "--resume", "-q")
+        # Then it is refused in one line naming the process flying it, exit 2
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr[-2000:]
+        (line,) = r.stderr.strip().splitlines()
+        assert f"pid {p.pid}" in line, line
+    finally:
+        os.killpg(p.pid, signal.SIGKILL)
+        p.wait()
+    # and once that process is gone, the folder resumes
+    r = _fxt("campaign", str(src), "--out", str(out), "--resume", "-q")
+    assert r.returncode == 0 and len(_rows(out)) == 12, r.stderr[-2000:]
