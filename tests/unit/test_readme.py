@@ -29,9 +29,10 @@ def test_ci_runs_exactly_the_readme_test_command():
     install, tests = _quick_start()
     ci = [ln for ln in (REPO / ".ci" / "run").read_text().splitlines()
           if ln and not ln.startswith(("#", "set ", "cd "))]
-    # the plain install's check first (README: "a plain install"), then exactly the test command
-    assert ci == ["bash .ci/plain-install", tests]
-    assert "`.ci/plain-install`" in README
+    # the plain install's check and the page test's browser first (README: "a plain install"),
+    # then exactly the test command
+    assert ci == ["bash .ci/plain-install", "bash .ci/browser", tests]
+    assert "`.ci/plain-install`" in README and "`.ci/browser`" in README
     # and both commands set everything up themselves, in a virtual environment first
     for cmd in (install, tests):
         assert cmd.startswith("python3 -m venv .venv && . .venv/bin/activate && python3 -m pip install")
