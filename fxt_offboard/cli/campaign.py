@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
@@ -31,18 +32,16 @@ def add_parser(sub) -> None:
 
 
 class _Progress:
-    """Runs done, runs/s and the time left: a rewritten line on a terminal, otherwise a line every
-    :data:`LINE_EVERY_S` seconds (and the last)."""
+    """Runs done, runs/s and the time left: a rewritten line on a terminal, otherwise the first
+    batch's line, then a line every :data:`LINE_EVERY_S` seconds (and the last)."""
 
     LINE_EVERY_S = 5.0
 
     def __init__(self, quiet: bool):
         self.quiet, self.tty = quiet, sys.stderr.isatty()
-        self._said = 0.0
-        self.done = 0
+        self._said = -math.inf
 
     def __call__(self, done: int, total: int, secs: float) -> None:
-        self.done = done
         if self.quiet:
             return
         rate = done / secs if secs > 0 else 0.0

@@ -77,6 +77,7 @@ class Heartbeat:
         self._ids: dict[int, int] = {}  # trial number -> trial id
         self._lock = threading.Lock()
         self._stop = threading.Event()
+        self._failing = False  # (one warning per database outage, not one a second)
         self._thread = threading.Thread(target=self._beat, name="optuna-heartbeat", daemon=True)
 
     def __enter__(self) -> Heartbeat:
@@ -117,19 +118,25 @@ class Heartbeat:
         with self._lock:
             self._ids.pop(number, None)
 
+    def beat(self) -> bool:
+        """Record a heartbeat for every trial this process has in flight (what the thread does every
+        :data:`HEARTBEAT_INTERVAL_S`); False when the database did not answer (logged once per outage)."""
+        with self._lock:
+            ids = list(self._ids.values())
+        for trial_id in ids:
+            try:
+                self._storage.record_heartbeat(trial_id)
+            except (SQLAlchemyError, optuna.exceptions.StorageInternalError) as exc:
+                # a busy or unreachable database (Optuna wraps the driver's error): beat again next time
+                if not self._failing:
+                    cause = exc.__cause__ or exc
+                    log.warning("heartbeats not recorded while the database does not answer: %s",
+                                str(cause).splitlines()[0])
+                self._failing = True
+                return False
+        self._failing = False
+        return True
+
     def _beat(self) -> None:
-        failing = False  # (one warning per outage, not one a second)
         while not self._stop.wait(HEARTBEAT_INTERVAL_S):
-            with self._lock:
-                ids = list(self._ids.values())
-            for trial_id in ids:
-                try:
-                    self._storage.record_heartbeat(trial_id)
-                    failing = False
-                except (SQLAlchemyError, optuna.exceptions.StorageInternalError) as exc:
-                    # a busy or unreachable database (Optuna wraps the driver's error): beat again next time
-                    if not failing:
-                        cause = exc.__cause__ or exc
-                        log.warning("heartbeats not recorded while the database does not answer: %s",
-                                    str(cause).splitlines()[0])
-                    failing = True
+            self.beat()

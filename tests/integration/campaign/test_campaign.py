@@ -68,6 +68,17 @@ def _rows(out: Path) -> list[dict]:
     return pq.read_table(out / RUNS).to_pylist()
 
 
+def _lines_until(p: subprocess.Popen, found) -> list[str]:
+    """The stderr lines of ``p`` up to the first that ``found`` accepts (a blocking read: the test's
+    timeout is the hang guard)."""
+    lines: list[str] = []
+    while not lines or not found(lines[-1]):
+        line = p.stderr.readline()
+        assert line, f"it ended first: {''.join(lines)[-2000:]}"
+        lines.append(line)
+    return lines
+
+
 def _fxt(*args, **kw) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "fxt_offboard.cli", *args], capture_output=True, text=True,
                           timeout=240, **kw)
@@ -154,12 +165,12 @@ def test_ctrl_c_mid_campaign_is_one_line_naming_resume_and_the_resume_completes_
     p = subprocess.Popen([sys.executable, "-m", "fxt_offboard.cli", "campaign", str(src), "--out", str(out),
                           "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and len(list((out / "batches").glob("*.parquet"))) < 1:
-        time.sleep(0.01)
+    # (its first progress line comes once the first batch is written)
+    seen = _lines_until(p, lambda ln: "runs/s" in ln)
     # When Ctrl-C reaches the whole group after its first batch
     os.killpg(p.pid, signal.SIGINT)
-    _, stderr = p.communicate(timeout=120)
+    _, rest = p.communicate(timeout=120)
+    stderr = "".join(seen) + rest
     # Then it exits 130 with one line naming --resume: no traceback, no worker's own lines
     ours = [ln for ln in stderr.splitlines() if not ln.startswith("Dask dashboard") and "runs/s" not in ln]
     assert p.returncode == 130 and "Traceback" not in stderr, stderr
@@ -294,12 +305,11 @@ def test_a_second_campaign_on_a_folder_being_flown_is_one_line(tmp_path):
     src = _write(tmp_path, SMALL.replace("batch_size = 4", "batch_size = 1").replace('"step_z"', '"paper_steps"'))
     out = tmp_path / "c"
     p = subprocess.Popen([sys.executable, "-m", "fxt_offboard.cli", "campaign", str(src), "--out", str(out),
-                          "--workers", "1", "-q"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                          "--workers", "1"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)
     try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and not (out / "manifest.json").exists():
-            time.sleep(0.05)
+        # (the dashboard's line comes once the folder is locked and its manifest written)
+        _lines_until(p, lambda ln: ln.startswith("Dask dashboard"))
         # When a second one is started on the same folder with --resume
         r = _fxt("campaign", str(src), "--out", str(out), "--resume", "-q")
         # Then it is refused in one line naming the process flying it, exit 2

@@ -157,14 +157,15 @@ def test_a_study_database_locked_mid_study_is_one_line_and_the_study_resumes(tmp
            "--workers", "1", "--storage", f"sqlite:///{db}", "--out", "out"]
     p = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        deadline = time.monotonic() + 240
-        done = 0
-        while time.monotonic() < deadline and done < 2:
-            time.sleep(0.2)
-            if db.exists():
-                with sqlite3.connect(db, timeout=30) as con:
-                    done = con.execute("SELECT COUNT(*) FROM trials WHERE state = 'COMPLETE'").fetchone()[0]
-        assert done >= 2, "the study never got going"
+        # (a progress line per trial told: read until two, a blocking read the test's timeout guards)
+        told = []
+        while len(told) < 2:
+            line = p.stderr.readline()
+            assert line, "the study ended first"
+            told += [line] if line.startswith("trial") else []
+        with sqlite3.connect(db, timeout=30) as con:
+            done = con.execute("SELECT COUNT(*) FROM trials WHERE state IN ('COMPLETE', 'PRUNED')").fetchone()[0]
+        assert done >= 2
         # When another process holds the database locked for longer than SQLite waits
         con = sqlite3.connect(db, isolation_level=None, timeout=30)
         con.execute("BEGIN EXCLUSIVE")
@@ -183,7 +184,7 @@ def test_a_study_database_locked_mid_study_is_one_line_and_the_study_resumes(tmp
     assert len(errors) == 1 and str(db) in errors[0] and "run the same command again" in errors[0], err[-2000:]
     # and the trials told before the lock are kept in the study
     study = optuna.load_study(study_name="bc-tiny", storage=f"sqlite:///{db}")
-    assert len(study.get_trials(states=(TrialState.COMPLETE,))) >= done
+    assert len(study.get_trials(states=(TrialState.COMPLETE, TrialState.PRUNED))) >= done
 
 
 @pytest.mark.slow
