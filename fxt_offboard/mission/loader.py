@@ -97,10 +97,7 @@ def mission_files(path: str | os.PathLike[str]) -> tuple[Path, ...]:
         ref = header.get("airframe") if isinstance(header, Mapping) else None
         if not isinstance(ref, str):
             return (p,)
-        if ref.endswith(".toml"):
-            frame = Path(ref) if Path(ref).is_absolute() else p.parent / ref
-        else:
-            frame = airframe_path(ref)
+        frame = _airframe_file(ref, p.parent)
     except ConfigError:
         return (p,)
     return (p, frame) if frame.is_file() else (p,)
@@ -121,15 +118,22 @@ def _array_of_tables(v: Any, source: str, key: str) -> list[Mapping[str, Any]]:
     return v
 
 
+def _airframe_file(ref: str, base_dir: Path) -> Path:
+    """The file a mission's ``airframe`` names: a bundled one, or a .toml path relative to the
+    mission's folder (``base_dir``)."""
+    if not ref.endswith(".toml"):
+        return airframe_path(ref)
+    path = Path(ref)
+    return path if path.is_absolute() else base_dir / path
+
+
 def _load_airframe(ref: str, base_dir: Path, source: str) -> Airframe:
     key = "mission.airframe"
     if not ref.endswith(".toml"):
         if ref not in bundled_airframes():
             raise ConfigError(source, key, f"a bundled airframe {bundled_airframes()} or a .toml path", ref)
         return load_airframe(ref)
-    path = Path(ref)
-    if not path.is_absolute():
-        path = base_dir / path
+    path = _airframe_file(ref, base_dir)
     if not path.is_file():
         raise ConfigError(source, key, "an existing airframe .toml file (relative to the mission file)", ref)
     try:

@@ -90,9 +90,8 @@ def check_flight_memory(mission: Mission, flights: int = 1) -> None:
 
 
 def flight_arrays(mission: Mission) -> FlightArrays:
-    """The arrays of a mission's truth model and reference (the plant of :func:`build_plant`), once
-    :func:`check_flight_memory` has found room for its flight."""
-    check_flight_memory(mission)
+    """The arrays of a mission's truth model and reference (the plant of :func:`build_plant`); the
+    callers that allocate its log check the memory first (:func:`check_flight_memory`)."""
     plant = build_plant(mission)
     ref_t, ref_v = mission.reference_table()
     dt = mission.control_dt
@@ -123,6 +122,7 @@ def simulate(
     af = mission.airframe
     ctrl = controller if not isinstance(controller, str) else make_controller(controller, af, profile)
     ctrl.reset()
+    check_flight_memory(mission)
     fa = flight_arrays(mission)
     if engine == "compiled" and type(ctrl) is not CascadeController:
         raise ValueError(f"controller {ctrl.name!r} is not built in: only the stepwise engine can fly it")
