@@ -58,6 +58,18 @@ high = 0.005
 """
 
 
+#: the 100 s paper mission, one run a batch: a campaign that takes long enough to act on mid-way
+PAPER_ONE_A_BATCH = SMALL.replace("batch_size = 4", "batch_size = 1").replace('"step_z"', '"paper_steps"')
+
+
+def _campaign_process(src: Path, out: Path, workers: int, stdout=subprocess.DEVNULL) -> subprocess.Popen:
+    """``fxt campaign SRC --out OUT`` in a process group of its own (its workers with it, as in a
+    terminal), stderr a text pipe."""
+    return subprocess.Popen([sys.executable, "-m", "fxt_offboard.cli", "campaign", str(src), "--out", str(out),
+                             "--workers", str(workers)], stdout=stdout, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
 def _write(tmp_path: Path, text: str = SMALL, name: str = "small.toml") -> Path:
     p = tmp_path / name
     p.write_text(text)
@@ -138,7 +150,7 @@ def test_the_cli_writes_the_folder_and_a_rerun_reproduces_it(tmp_path):
 def test_a_killed_client_resumes_and_the_table_is_the_same(tmp_path):
     # the 100 s paper mission, one run a batch: the client is killed after its first batch, long
     # before the twelfth (a step_z run takes a few ms once compiled: all twelve could land between polls)
-    src = _write(tmp_path, SMALL.replace("batch_size = 4", "batch_size = 1").replace('"step_z"', '"paper_steps"'))
+    src = _write(tmp_path, PAPER_ONE_A_BATCH)
     ref = tmp_path / "ref"
     run_campaign(load_campaign(src), ref, workers=2)
     out = tmp_path / "killed"
@@ -160,11 +172,9 @@ def test_a_killed_client_resumes_and_the_table_is_the_same(tmp_path):
 def test_ctrl_c_mid_campaign_is_one_line_naming_resume_and_the_resume_completes_it(tmp_path):
     # Given the client and its workers in one process group, as in a terminal, flying the 100 s
     # paper mission one run a batch
-    src = _write(tmp_path, SMALL.replace("batch_size = 4", "batch_size = 1").replace('"step_z"', '"paper_steps"'))
+    src = _write(tmp_path, PAPER_ONE_A_BATCH)
     out = tmp_path / "interrupted"
-    p = subprocess.Popen([sys.executable, "-m", "fxt_offboard.cli", "campaign", str(src), "--out", str(out),
-                          "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True)
+    p = _campaign_process(src, out, 2, stdout=subprocess.PIPE)
     # (its first progress line comes once the first batch is written)
     seen = _lines_until(p, lambda ln: "runs/s" in ln)
     # When Ctrl-C reaches the whole group after its first batch
@@ -302,11 +312,9 @@ def test_a_batch_file_of_another_schema_is_one_line_on_resume(tmp_path):
 
 def test_a_second_campaign_on_a_folder_being_flown_is_one_line(tmp_path):
     # Given a campaign being flown into a folder (the 100 s paper mission, one run a batch)
-    src = _write(tmp_path, SMALL.replace("batch_size = 4", "batch_size = 1").replace('"step_z"', '"paper_steps"'))
+    src = _write(tmp_path, PAPER_ONE_A_BATCH)
     out = tmp_path / "c"
-    p = subprocess.Popen([sys.executable, "-m", "fxt_offboard.cli", "campaign", str(src), "--out", str(out),
-                          "--workers", "1"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True)
+    p = _campaign_process(src, out, 1)
     try:
         # (the dashboard's line comes once the folder is locked and its manifest written)
         _lines_until(p, lambda ln: ln.startswith("Dask dashboard"))
