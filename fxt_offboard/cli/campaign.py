@@ -14,7 +14,7 @@ __all__ = ["add_parser", "run"]
 
 
 def add_parser(sub) -> None:
-    s = add_command(sub, "campaign", "many flights on Dask: a sampled envelope, one Parquet table",
+    s = add_command(sub, "campaign",
                     "Fly a campaign file's runs (a base mission, controllers, profiles, grids and seeded "
                     "distributions over the scenario and the gains) as batches on Dask workers, an embedded "
                     "LocalCluster by default; write runs.parquet, summary.md/json and figures into the folder. "

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import overload
 
 from fxt_offboard.base.config import ConfigError
+from fxt_offboard.cli.commands import COMMANDS, HelpFormatter, UserError
 from fxt_offboard.control.controllers import CONTROLLERS
 from fxt_offboard.control.gains import bundled_profiles
 from fxt_offboard.control.registry import controller_names
@@ -28,32 +29,16 @@ RUNS_DIR = Path("runs")
 """Where ``fxt run`` and ``fxt fly`` keep their tlogs when neither --tlog nor --json says where."""
 
 
-class UserError(Exception):
-    """A mistake of the user's, said in one line naming what to do (printed as ``fxt CMD: error: ...``,
-    exit status 2)."""
-
-
 #: exit statuses beyond 0 (done), 2 (a mistake in the command or its inputs, one line) and 130
 #: (interrupted), written once (README, "Exit status"); 5 is TAKEN_OVER_EXIT (offboard/pilot.py)
 FLIGHT_FAILED_EXIT = 1  # fxt fly / fxt run: the flight could not be flown (no autopilot, link lost)
 NOT_A_LOG_EXIT = 3  # fxt replay: the file holds no MAVLink frame and is no ULog
 RERUN_DIFFERS_EXIT = 4  # fxt replay --rerun: the re-run does not reproduce the logged commands
 
-class HelpFormatter(argparse.RawDescriptionHelpFormatter):
-    """``--help`` with every default that says something (not None, not an off switch) and the
-    description and examples (the epilog) as written."""
-
-    def _get_help_string(self, action: argparse.Action) -> str:
-        text = action.help or ""
-        quiet = action.default in (None, False, 0, argparse.SUPPRESS) or isinstance(action.default, bool)
-        if "%(default)" in text or quiet or not action.option_strings:
-            return text
-        return text + " (default: %(default)s)"
-
-
-def add_command(sub, name: str, help: str, description: str, examples: str) -> argparse.ArgumentParser:
-    """A sub-command whose ``--help`` shows its defaults and its examples."""
-    return sub.add_parser(name, help=help, description=textwrap.fill(description, width=79),
+def add_command(sub, name: str, description: str, examples: str) -> argparse.ArgumentParser:
+    """A sub-command whose ``--help`` shows its defaults and its examples (its summary in the
+    top-level help is :data:`~fxt_offboard.cli.commands.COMMANDS`)."""
+    return sub.add_parser(name, help=COMMANDS[name], description=textwrap.fill(description, width=79),
                           formatter_class=HelpFormatter,
                           epilog="example:\n" + "\n".join("  " + ln for ln in examples.strip().splitlines()))
 

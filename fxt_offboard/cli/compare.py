@@ -24,7 +24,7 @@ __all__ = ["add_parser", "run"]
 
 
 def add_parser(sub) -> None:
-    s = add_command(sub, "compare", "every controller on a mission: a report folder with index.html",
+    s = add_command(sub, "compare",
                     "Fly every controller on a mission and write a report folder: metrics.md, metrics.json, "
                     "the figures, command.txt and index.html (one self-contained page to open in a browser).",
                     "fxt compare paper_steps --profile paper --out report/paper")

@@ -14,7 +14,7 @@ __all__ = ["add_parser", "run"]
 
 
 def add_parser(sub) -> None:
-    s = add_command(sub, "evaluate", "score profiles on held-out campaigns with the tuning objective",
+    s = add_command(sub, "evaluate",
                     "Fly each test campaign's scenarios with every profile and controller and score them with the "
                     "objective of fxt tune; a profile named tuned-CONTROLLER is flown by its controller only. "
                     "Writes evaluation.md and evaluation.json into --out and prints the tables.",

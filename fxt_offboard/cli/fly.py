@@ -59,7 +59,7 @@ def add_flight_options(s) -> None:
 
 
 def add_parser(sub) -> None:
-    s = add_command(sub, "fly", "fly a mission over MAVLink with one controller, then print its metrics",
+    s = add_command(sub, "fly",
                     "Fly a mission over MAVLink like a companion computer flies PX4: stream setpoints, switch "
                     "to OFFBOARD, arm, fly the references, land; record a tlog and print the flight's metrics. "
                     "Start the autopilot first (fxt sitl MISSION in another terminal), or use fxt run for both.",

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import errno
+import importlib
 import logging
 import os
 import sys
@@ -26,8 +27,7 @@ from collections.abc import Sequence
 
 from fxt_offboard import __version__
 from fxt_offboard.base.config import ConfigError
-from fxt_offboard.cli import campaign, compare, evaluate, fly, replay, run, simulate, sitl, tune
-from fxt_offboard.cli.common import HelpFormatter, UserError
+from fxt_offboard.cli.commands import COMMANDS, HelpFormatter, UserError
 from fxt_offboard.mission.loader import bundled_missions
 
 __all__ = ["main", "build_parser"]
@@ -56,14 +56,26 @@ def _description() -> str:
     return f"{first}.\n\n{missions}"
 
 
-def build_parser() -> argparse.ArgumentParser:
+def _command_in(argv: Sequence[str]) -> str | None:
+    """The command named on the line: the first word that is not one of the top-level options
+    (which take no value)."""
+    return next((a for a in argv if not a.startswith("-")), None)
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The whole parser, or (given the command line) one in which only the command it names is
+    imported and built in full; the other commands are listed by their summaries."""
+    chosen = None if argv is None else _command_in(argv)
     p = argparse.ArgumentParser(prog="fxt", description=_description(), epilog=_EXAMPLES,
                                 formatter_class=HelpFormatter)
     p.add_argument("--version", action="version", version=f"fxt-offboard {__version__}")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more log output (-vv: debug)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for command in (simulate, compare, campaign, tune, evaluate, sitl, fly, run, replay):
-        command.add_parser(sub)
+    for name, summary in COMMANDS.items():
+        if argv is None or name == chosen:
+            importlib.import_module(f"fxt_offboard.cli.{name}").add_parser(sub)
+        else:
+            sub.add_parser(name, help=summary)
     return p
 
 
@@ -89,8 +101,8 @@ def _dask_log_level(verbose: int) -> None:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    args = build_parser(argv).parse_args(argv)
     logging.basicConfig(level=logging.WARNING - 10 * min(args.verbose, 2), format="%(levelname)s %(name)s: %(message)s")
     _dask_log_level(args.verbose)
     prog = f"fxt {args.command}"

@@ -41,7 +41,7 @@ __all__ = ["add_parser", "run"]
 
 
 def add_parser(sub) -> None:
-    s = add_command(sub, "replay", "summarize, plot, export, re-stream or re-run a tlog (ours or any), or a ULog",
+    s = add_command(sub, "replay",
                     "Look inside any tlog (ours, ArduPilot's, PX4's): messages, rates, modes, arming, gaps; "
                     "plots and CSV tables; for our flights also the metrics. --to re-streams it to a ground "
                     "station, --rerun feeds our flight's states to a controller and compares its outputs. "

@@ -36,7 +36,7 @@ __all__ = ["add_parser", "run", "run_both", "RunResult"]
 
 
 def add_parser(sub) -> None:
-    s = add_command(sub, "run", "launch the SITL and the offboard, fly, print metrics from the tlog",
+    s = add_command(sub, "run",
                     "Fly a mission over MAVLink in one command: the bundled SITL and the offboard (fxt fly) as "
                     "two processes on free loopback ports, lockstep by default, optionally through a link-fault "
                     "injector; the metrics are computed from the recorded tlog, which is kept (--tlog, else next "

@@ -26,7 +26,7 @@ __all__ = ["add_parser", "run", "write_outputs"]
 
 
 def add_parser(sub) -> None:
-    s = add_command(sub, "simulate", "fly a mission in one process (no MAVLink) and print metrics",
+    s = add_command(sub, "simulate",
                     "Fly a mission in this process with one or more controllers and print their metrics.",
                     "fxt simulate paper_steps --controller afxtdobc,bc --plot figs/ --csv series/")
     s.add_argument("mission", help="mission TOML file, or a bundled name (paper_steps, hover, step_z, "

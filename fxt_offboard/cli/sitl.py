@@ -21,7 +21,7 @@ LOG_DIR = RUNS_DIR / "logs"
 
 
 def add_parser(sub) -> None:
-    s = add_command(sub, "sitl", "serve the bundled SITL autopilot on MAVLink/UDP",
+    s = add_command(sub, "sitl",
                     "Serve the bundled PX4-like autopilot (the vehicle the mission names: its airframe, scenario, "
                     "sensors, initial state and the autopilot's loop rate) on "
                     "MAVLink/UDP for fxt fly, a ground station or any MAVLink client; one line per event. "

@@ -20,7 +20,7 @@ SAMPLERS = ("tpe", "cmaes")  # fxt_offboard.tuning.study.SAMPLERS (imported with
 
 
 def add_parser(sub) -> None:
-    s = add_command(sub, "tune", "tune a controller's gains on a training campaign (Optuna on Dask)",
+    s = add_command(sub, "tune",
                     "Search the tunable gains of one controller (fxt_offboard/control/tunable.toml) with Optuna "
                     "(TPE, or CMA-ES), each trial the training campaign's runs with the trial's gains, flown as "
                     "batches on Dask with several trials in flight. The study lives in a database (SQLite by "
