@@ -81,8 +81,8 @@ def main(argv: list[str] | None = None) -> int:
             return 2
         cmds.append([str(server), "-p", "50051", "udpin://0.0.0.0:14540"])
         cmds.append([sys.executable, "-c", GCS])
-    print(f"busy_ci: {args.hogs} CPU hogs{'' if args.no_default_ports else ', a SITL, mavsdk_server and a GCS on 14580, 14540, 50051, 14550'}; "
-          f".ci/run in {clone}", flush=True)
+    ports = "" if args.no_default_ports else ", a SITL, mavsdk_server and a GCS on 14580, 14540, 50051, 14550"
+    print(f"busy_ci: {args.hogs} CPU hogs{ports}; .ci/run in {clone}", flush=True)
     with _background(cmds, work) as procs:
         time.sleep(3.0)  # let the SITL and mavsdk_server bind their ports before the tests start
         dead = [p.args for p in procs if p.poll() is not None]
