@@ -32,6 +32,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
 from fxt_offboard.analysis.report import to_jsonable
+from fxt_offboard.base.text import fit_lines
 from fxt_offboard.mavlink.layouts import raw_meta_pairs
 from fxt_offboard.mavlink.tlog import TlogContents
 
@@ -465,4 +466,4 @@ def format_summary(summary: dict) -> str:
                         f"{g['threshold_s']:.3f}"] for g in gaps], right={1, 2, 3})
     else:
         out.append("  none")
-    return "\n".join(out) + "\n"
+    return fit_lines("\n".join(out)) + "\n"

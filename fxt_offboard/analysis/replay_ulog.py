@@ -22,6 +22,7 @@ from pyulog import ULog
 from pyulog.core import ULogException
 
 from fxt_offboard.analysis.replay import fmt_duration, fmt_rate, text_table
+from fxt_offboard.base.text import fit_lines
 
 __all__ = ["UlogError", "ULOG_MAGIC", "is_ulog", "read_ulog", "summarize_ulog", "format_ulog_summary",
            "export_ulog_csv", "NAV_STATE_NAMES"]
@@ -170,7 +171,7 @@ def format_ulog_summary(s: dict) -> str:
         out.append(f"  {c['t']:9.3f} {c['name']} = {c['value']:g}")
     drop = s["dropouts"]
     out.append(f"Dropouts: {len(drop)}" + (f", {sum(d['duration_ms'] for d in drop)} ms in total" if drop else ""))
-    return "\n".join(out) + "\n"
+    return fit_lines("\n".join(out)) + "\n"
 
 
 def export_ulog_csv(ulog: ULog, out_dir: str | os.PathLike[str]) -> list[Path]:

@@ -9,6 +9,8 @@ from typing import Any
 
 import numpy as np
 
+from fxt_offboard.base.text import fit_lines
+
 __all__ = ["RerunReport", "SignalDiff", "compare_signal", "RTOL", "ATOL"]
 
 RTOL = 1e-6  # float32 precision of the messages: equal when within RTOL relative ...
@@ -131,14 +133,15 @@ class RerunReport:
         lines.append(f"  references : {self.references}")
         lines.append("")
         hdr = (f"  {'signal':<18} {'source':<8} {'unit':<8} {'ticks':>6} {'max|diff|':>11} {'rms diff':>11} "
-               f"{'differ':>6}  {'first difference':<50} result")
+               f"{'differ':>6}  result")
         lines.append(hdr)
-        lines.append("  " + "-" * (len(hdr) - 2))
+        lines.append("  " + "-" * (len(hdr) + 10))
         for s in self.signals:
+            first = ""
             if s.ticks == 0:
-                first, res = "-", "NOT COMPARED"
+                res = "NOT COMPARED"
             elif s.identical:
-                first, res = "-", "identical"
+                res = "identical"
             else:
                 res = "DIFFERENT"
                 first = f"t={s.first_diff_t:.3f}s"
@@ -147,7 +150,9 @@ class RerunReport:
                 first += f" rerun {_num(s.first_diff_rerun, 7)} log {_num(s.first_diff_logged, 7)}"
             nan = f" ({s.nan_mismatch} NaN/number)" if s.nan_mismatch else ""
             lines.append(f"  {s.name:<18} {s.source:<8} {s.unit:<8} {s.ticks:>6} {_num(s.max_abs):>11} "
-                         f"{_num(s.rms):>11} {s.differing_ticks:>6}  {first:<50} {res}{nan}")
+                         f"{_num(s.rms):>11} {s.differing_ticks:>6}  {res}{nan}")
+            if first:
+                lines.append(f"  {'':<18} first difference: {first}")
         lines.append("")
         for k, v in self.unmatched.items():
             if v:
@@ -166,7 +171,7 @@ class RerunReport:
             if self.same_controller and self.references.startswith("logged"):
                 lines.append("  hint: the logged references are float32; if the mission's are not exactly "
                              "representable (e.g. yaw pi/4), pass mission= for the ones the offboard used")
-        return "\n".join(lines)
+        return fit_lines("\n".join(lines))
 
     def __str__(self) -> str:
         return self.format()

@@ -17,12 +17,13 @@ from typing import Any
 
 from fxt_offboard.analysis.metrics import AXES
 from fxt_offboard.analysis.report import MISSING, NEVER, STEP_STATS, metrics_table, settling_cells, worst_convergence
+from fxt_offboard.base.text import COLUMNS
 from fxt_offboard.mission import Mission, PaperForceSpec, SinusoidSpec
 
 __all__ = ["DEFAULT_WIDTH", "format_table", "compact_table", "table_notes", "legend", "Group",
            "incomplete_flights", "periodic_disturbance", "RESULTS_DOC"]
 
-DEFAULT_WIDTH = 100
+DEFAULT_WIDTH = COLUMNS
 """Columns the default table fits (an 80-column terminal wraps only the widest section)."""
 RESULTS_DOC = "docs/results.md"
 """Where the notes under the table point."""

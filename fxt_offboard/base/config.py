@@ -25,10 +25,12 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
+from fxt_offboard.base.text import short_path
+
 T = TypeVar("T")
 
-__all__ = ["ConfigError", "did_you_mean", "field", "from_table", "load_toml", "check_keys", "to_table", "check_fields",
-           "out_of_range", "replaced", "split_keys"]
+__all__ = ["ConfigError", "did_you_mean", "not_found", "no_such_file", "field", "from_table", "load_toml",
+           "check_keys", "to_table", "check_fields", "out_of_range", "replaced", "split_keys"]
 
 
 class ConfigError(ValueError):
@@ -38,14 +40,41 @@ class ConfigError(ValueError):
         self.source = source
         self.key = key
         self.expected = expected
-        where = f"{source}: " if source else ""
+        where = f"{short_path(source)}: " if source else ""
         key_txt = f"key '{key}'" if key else "file"
         msg = f"{where}{key_txt}: expected {expected}"
         if got is not dataclasses.MISSING:
-            msg += f", got {got!r}"
+            shown = repr(got)
+            msg += f", got {shown if len(shown) <= GOT_CHARS else shown[:GOT_CHARS - 3] + '...'}"
         if hint:
             msg += f"; {hint}"
         super().__init__(msg)
+
+
+#: the longest value a ConfigError repeats back (a hostile file's megabyte string stays one line)
+GOT_CHARS = 40
+
+
+def no_such_file(path: str | os.PathLike[str], what: str) -> ConfigError:
+    """``PATH: no such WHAT`` (``what``: "tlog file", "TOML file"), the path shortened to fit one line."""
+    exc = ConfigError(str(path), "", f"an existing {what}", "no such file")
+    exc.args = (f"{short_path(str(path))}: no such {what}",)
+    return exc
+
+
+def not_found(kind: str, name: str, choices: Iterable[str]) -> ConfigError:
+    """``no KIND file or bundled name 'NAME'``, with the closest bundled name, or the bundled names
+    when they fit (an error is one line of at most 100 columns; ``--help`` lists them all)."""
+    names = list(choices)
+    stem = name[:-5] if name.endswith(".toml") else name
+    hint = did_you_mean(stem, names)
+    shown = name if len(name) <= 24 else name[:21] + "..."
+    msg = f"no {kind} file or bundled name '{shown}'"
+    listed = f": {', '.join(names)}"
+    msg += f"; {hint}" if hint else (listed if len(msg + listed) <= 76 else " (--help lists them)")
+    exc = ConfigError(name, "", f"a {kind} file or a bundled {kind}", "no such file", hint=hint)
+    exc.args = (msg,)
+    return exc
 
 
 def did_you_mean(name: str, choices: Iterable[str]) -> str:
@@ -81,7 +110,7 @@ def load_toml(path: str | Path) -> dict[str, Any]:
     except RecursionError:  # (tomllib parses nested arrays and inline tables recursively)
         raise ConfigError(str(p), "", "TOML nested a few hundred levels at most", "deeper nesting") from None
     except FileNotFoundError:
-        raise ConfigError(str(p), "", "an existing TOML file", "no such file") from None
+        raise no_such_file(p, "TOML file") from None
     except IsADirectoryError:
         raise ConfigError(str(p), "", "a TOML file", "a directory") from None
     except UnicodeDecodeError as exc:

@@ -49,10 +49,10 @@ from fxt_offboard import __version__
 from fxt_offboard.base.config import (
     ConfigError,
     check_keys,
-    did_you_mean,
     field,
     from_table,
     load_toml,
+    not_found,
     replaced,
     split_keys,
 )
@@ -279,9 +279,7 @@ def load_campaign(path: str | Path) -> Campaign:
         if p.suffix == "" and (campaigns_dir() / f"{p}.toml").is_file():
             p = campaigns_dir() / f"{p}.toml"
         else:
-            names = bundled_campaigns()
-            raise ConfigError(str(p), "", f"a campaign file or a bundled campaign ({', '.join(names)})",
-                              "no such file", hint=did_you_mean(p.stem if p.suffix else str(p), names))
+            raise not_found("campaign", str(p), bundled_campaigns())
     source = str(p)
     doc = load_toml(p)
     if "campaign" not in doc and "mission" in doc:

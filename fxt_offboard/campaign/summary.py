@@ -14,7 +14,9 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-__all__ = ["summarize", "write_summary", "summary_rows", "SUMMARY_METRICS", "column", "LEGEND"]
+from fxt_offboard.base.text import COLUMNS, fit_lines
+
+__all__ = ["summarize", "write_summary", "summary_rows", "terminal_text", "SUMMARY_METRICS", "column", "LEGEND"]
 
 #: what a summary table's cells are
 LEGEND = ("Cells: median [5th, 95th percentile] over the runs flown to the end; failures are runs that "
@@ -86,6 +88,36 @@ def markdown(summary: dict[str, Any], title: str) -> str:
              "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines) + "\n"
+
+
+def terminal_text(summary: dict[str, Any], title: str, width: int = COLUMNS) -> str:
+    """The summary for a terminal, every line within ``width``: the runs, failures and saturation per
+    controller and profile, then one row per metric with the groups as columns, in as many sections
+    as the groups need (the Markdown table of :func:`markdown` is one row per group, as wide as the
+    metrics make it)."""
+    header, rows = summary_rows(summary)
+    lines = [f"{title}: {summary['runs']} runs", ""]
+    firsts = [header[:5], *(r[:5] for r in rows)]
+    w = [max(len(r[i]) for r in firsts) for i in range(5)]
+    lines += ["  ".join(c.ljust(w[i]) if i < 2 else c.rjust(w[i]) for i, c in enumerate(r)).rstrip() for r in firsts]
+    metrics = header[5:]
+    if metrics:
+        labels = [f"{r[0]}/{r[1]}" for r in rows]
+        name_w = max(len(m) for m in metrics)
+        col_w = [max(len(lab), *(len(r[5 + j]) for j in range(len(metrics)))) for lab, r in zip(labels, rows)]
+        start = 0
+        while start < len(rows):
+            end, used = start, name_w
+            while end < len(rows) and (end == start or used + 2 + col_w[end] <= width):
+                used += 2 + col_w[end]
+                end += 1
+            lines += ["", "  ".join([" " * name_w, *(labels[i].ljust(col_w[i]) for i in range(start, end))]).rstrip()]
+            for j, m in enumerate(metrics):
+                lines.append("  ".join([m.ljust(name_w), *(rows[i][5 + j].ljust(col_w[i])
+                                                           for i in range(start, end))]).rstrip())
+            start = end
+    lines += ["", LEGEND]
+    return fit_lines("\n".join(lines), width) + "\n"
 
 
 def write_summary(table: pa.Table, out: Path, title: str) -> dict[str, Any]:

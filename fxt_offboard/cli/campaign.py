@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 from pathlib import Path
 
 from fxt_offboard.campaign.spec import bundled_campaigns, load_campaign
-from fxt_offboard.cli.common import UserError, add_command, command_line, output_dir
+from fxt_offboard.cli.common import UserError, add_command, command_line, output_dir, say
 
 __all__ = ["add_parser", "run"]
 
@@ -59,6 +60,7 @@ def run(args: argparse.Namespace) -> int:
     # about a second of start-up for them
     from fxt_offboard.campaign.report import campaign_report
     from fxt_offboard.campaign.runner import RUNS, run_campaign
+    from fxt_offboard.campaign.summary import terminal_text
 
     camp = load_campaign(args.campaign)
     if args.workers is not None and args.workers < 1:
@@ -83,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
                  f"{res.wall_s:.1f} s, {res.runs_per_minute:.0f} runs/min")
     else:
         flown = f"nothing to fly: all {res.runs} runs were in the folder ({res.batches_reused} batches kept)"
-    print(f"{camp.name}: {flown}; {out / RUNS}, " + ", ".join(p.name for p in files))
-    print((out / "summary.md").read_text(), end="")
+    say(f"{camp.name}: {flown}; {out / RUNS}, " + ", ".join(p.name for p in files))
+    print()
+    print(terminal_text(json.loads((out / "summary.json").read_text()), f"Campaign {camp.name}"), end="")
     return 0

@@ -5,8 +5,11 @@ a command starts without the imports of the other eight (docs/benchmarks.md, sta
 from __future__ import annotations
 
 import argparse
+import shutil
 
-__all__ = ["COMMANDS", "HelpFormatter", "UserError"]
+from fxt_offboard.base.text import COLUMNS as MAX_COLUMNS
+
+__all__ = ["COMMANDS", "HelpFormatter", "MAX_COLUMNS", "UserError"]
 
 #: name -> summary, in the order ``fxt --help`` lists them
 COMMANDS: dict[str, str] = {
@@ -29,7 +32,13 @@ class UserError(Exception):
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
     """``--help`` with every default that says something (not None, not an off switch) and the
-    description and examples (the epilog) as written."""
+    description and examples (the epilog) as written, at most :data:`MAX_COLUMNS` wide however wide
+    the terminal."""
+
+    def __init__(self, prog: str, indent_increment: int = 2, max_help_position: int = 24,
+                 width: int | None = None) -> None:
+        columns = shutil.get_terminal_size().columns - 2 if width is None else width
+        super().__init__(prog, indent_increment, max_help_position, min(columns, MAX_COLUMNS))
 
     def _get_help_string(self, action: argparse.Action) -> str:
         text = action.help or ""

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import overload
 
 from fxt_offboard.base.config import ConfigError
+from fxt_offboard.base.text import fit_lines
 from fxt_offboard.cli.commands import COMMANDS, HelpFormatter, UserError
 from fxt_offboard.control.controllers import CONTROLLERS
 from fxt_offboard.control.gains import bundled_profiles
@@ -23,7 +24,7 @@ from fxt_offboard.mavlink.signing import SigningError, load_key
 from fxt_offboard.mission import Mission, load_mission
 
 __all__ = ["Progress", "controllers", "load_mission_arg", "signing_key", "command_line", "UserError", "HelpFormatter",
-           "add_command", "output_file", "output_dir", "add_table_option", "default_tlog", "port_free"]
+           "add_command", "say", "output_file", "output_dir", "add_table_option", "default_tlog", "port_free"]
 
 RUNS_DIR = Path("runs")
 """Where ``fxt run`` and ``fxt fly`` keep their tlogs when neither --tlog nor --json says where."""
@@ -34,6 +35,11 @@ RUNS_DIR = Path("runs")
 FLIGHT_FAILED_EXIT = 1  # fxt fly / fxt run: the flight could not be flown (no autopilot, link lost)
 NOT_A_LOG_EXIT = 3  # fxt replay: the file holds no MAVLink frame and is no ULog
 RERUN_DIFFERS_EXIT = 4  # fxt replay --rerun: the re-run does not reproduce the logged commands
+
+def say(text: str, file=None, flush: bool = False) -> None:
+    """Print ``text`` with its lines fitted to 100 columns (:func:`~fxt_offboard.base.text.fit_lines`)."""
+    print(fit_lines(text), file=sys.stdout if file is None else file, flush=flush)
+
 
 def add_command(sub, name: str, description: str, examples: str) -> argparse.ArgumentParser:
     """A sub-command whose ``--help`` shows its defaults and its examples (its summary in the
@@ -145,7 +151,7 @@ def controllers(arg: str) -> list[str]:
     try:
         return controller_names(arg, CONTROLLERS)
     except ValueError as exc:
-        raise UserError(f"--controller: {exc}") from None
+        raise UserError(str(exc)) from None
 
 
 def load_mission_arg(args: argparse.Namespace) -> Mission:

@@ -17,6 +17,7 @@ from fxt_offboard.cli.common import (
     controllers,
     load_mission_arg,
     output_dir,
+    say,
 )
 from fxt_offboard.control.gains import load_profile
 
@@ -55,9 +56,9 @@ def run(args: argparse.Namespace) -> int:
     print(res.table(wide=args.wide), end="")
     study.compare(res, out, profile=args.profile, plots=not args.no_plots, command=command_line())
     files = [p.name for p in res.report_files]
-    print(f"report written to {out}/ ({len(files)} files: {', '.join(files)}); open {out / 'index.html'}")
+    say(f"report written to {out}/ ({len(files)} files: {', '.join(files)}); open {out / 'index.html'}")
     if res.interrupted:
-        print(f"fxt compare: interrupted while flying {res.interrupted}; the report holds "
-              f"{', '.join(res) or 'no controller'}", file=sys.stderr)
+        say(f"fxt compare: interrupted while flying {res.interrupted}; the report holds "
+            f"{', '.join(res) or 'no controller'}", file=sys.stderr)
         return 130
     return 0

@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from fxt_offboard.campaign.spec import load_campaign
-from fxt_offboard.cli.common import UserError, add_command, controllers, output_dir
+from fxt_offboard.cli.common import UserError, add_command, controllers, output_dir, say
 
 __all__ = ["add_parser", "run"]
 
@@ -18,8 +18,8 @@ def add_parser(sub) -> None:
                     "Fly each test campaign's scenarios with every profile and controller and score them with the "
                     "objective of fxt tune; a profile named tuned-CONTROLLER is flown by its controller only. "
                     "Writes evaluation.md and evaluation.json into --out and prints the tables.",
-                    "fxt evaluate --test tuning_test --test tuning_shifted --profiles paper recommended "
-                    "tuning/*/tuned-*.toml")
+                    "fxt evaluate --test tuning_test --test tuning_shifted \\\n"
+                    "    --profiles paper recommended tuning/*/tuned-*.toml")
     s.add_argument("--test", action="append", required=True, metavar="CAMPAIGN",
                    help="a test campaign file or bundled name (repeat for several: one column each)")
     s.add_argument("--profiles", nargs="+", required=True, metavar="PROFILE", help="profile names or .toml paths")
@@ -48,12 +48,12 @@ def run(args: argparse.Namespace) -> int:
     pairs(args.profiles, ctrls)  # (a profile that does not load fails before any folder is made)
     out = output_dir(args.out or Path("tuning") / "evaluation", "--out")
     def progress(done: int, total: int, cell: Cell) -> None:
-        print(f"{done}/{total}: {cell.controller} {cell.profile} on {cell.campaign}: objective "
+        say(f"{done}/{total}: {cell.controller} {cell.profile} on {cell.campaign}: objective "
               f"{cell.objective.value:.4g}", file=sys.stderr, flush=True)
 
     cells = evaluate_profiles(camps, args.profiles, ctrls, args.scheduler, args.workers,
                               progress=None if args.quiet else progress)
     files = write_evaluation(cells, names, out)
-    print(files[1].read_text(), end="")
-    print(", ".join(str(p) for p in files))
+    say(files[1].read_text().rstrip("\n"))
+    say(", ".join(str(p) for p in files))
     return 0

@@ -24,6 +24,7 @@ from fxt_offboard.cli.common import (
     default_tlog,
     load_mission_arg,
     output_file,
+    say,
     signing_key,
 )
 from fxt_offboard.control.gains import load_profile
@@ -83,8 +84,7 @@ def check_connect_url(url: str) -> None:
         if u.startswith("/dev/") or u.upper().startswith("COM"):
             raise UserError(f"--connect {url!r} has no scheme: use serial:{u} (or serial:{u}:921600 with the baud "
                             "rate)")
-        raise UserError(f"--connect {url!r} has no scheme: use udpin:{u} (listen, as an offboard computer "
-                        f"listens for PX4) or udpout:{u} (send to it)")
+        raise UserError(f"--connect {url!r} has no scheme: udpin:{u} (listen, as for PX4) or udpout:{u}")
     try:
         ep = endpoint_from_url(u)
     except ValueError as exc:
@@ -105,14 +105,14 @@ def check_connect_url(url: str) -> None:
 
 
 def _print_outcome(out, mission, tlog: Path | None) -> None:
-    print(f"{out.reason}: {out.ticks} ticks, t = {out.t_end:.2f} s"
+    say(f"{out.reason}: {out.ticks} ticks, t = {out.t_end:.2f} s"
           + (f", tlog {tlog}" if tlog else "")
           + (f"; {out.bad_frames} bad frames received" if out.bad_frames else "")
           + (f"; {out.unsigned_rejected} unsigned or badly signed frames ignored" if out.unsigned_rejected else "")
           + (f"; {out.invalid_ticks} controller ticks rejected (non-finite input)" if out.invalid_ticks else ""))
     if out.periods:
         j = period_jitter(out.periods, mission.control_dt)
-        print(f"control period: mean {j['mean_ms']:.3f} ms, p99 |deviation| {j['p99_dev_ms']:.3f} ms, "
+        say(f"control period: mean {j['mean_ms']:.3f} ms, p99 |deviation| {j['p99_dev_ms']:.3f} ms, "
               f"max {j['max_dev_ms']:.3f} ms over {j['n']} ticks")
 
 
@@ -138,12 +138,12 @@ def run(args: argparse.Namespace) -> int:
     except NoAutopilot as exc:
         if tlog is not None and tlog.is_file() and tlog.stat().st_size == 0:
             tlog.unlink()  # (nothing was flown, nothing was heard: no empty tlog left behind)
-        print(f"fxt fly: {exc} on {args.connect.strip()}: start one (fxt sitl {args.mission} in another terminal, "
+        say(f"fxt fly: {exc} on {args.connect.strip()}: start one (fxt sitl {args.mission} in another terminal, "
               f"or PX4's SITL), or give its address with --connect", file=sys.stderr)
         return FLIGHT_FAILED_EXIT
     except FlightError as exc:
         kept = f"; tlog kept: {tlog}" if tlog and tlog.exists() and tlog.stat().st_size else ""
-        print(f"fxt fly: {exc}{kept}", file=sys.stderr)
+        say(f"fxt fly: {exc}{kept}", file=sys.stderr)
         return FLIGHT_FAILED_EXIT
     _print_outcome(out, mission, tlog)
     if not args.no_metrics and tlog is not None:
@@ -151,14 +151,14 @@ def run(args: argparse.Namespace) -> int:
             res = score_tlog(tlog, mission, completed=out.completed, reason=None if out.completed else out.reason)
             print(res.table(wide=args.wide), end="")
         except ValueError as exc:
-            print(f"(no metrics: {exc})")
-        print(f"tlog: {tlog}")
+            say(f"(no metrics: {exc})")
+        say(f"tlog: {tlog}")
     if out.tlog_error is not None:
-        print(f"fxt fly: error: the tlog {tlog} could not be written ({out.tlog_error}): logging stopped, "
+        say(f"fxt fly: error: the tlog {tlog} could not be written ({out.tlog_error}): logging stopped, "
               "the flight went on", file=sys.stderr)
         return 2
     if out.taken_over and not out.reason.startswith("interrupted"):
-        print(f"fxt fly: {out.reason}; the offboard let go (exit {TAKEN_OVER_EXIT})", file=sys.stderr)
+        say(f"fxt fly: {out.reason}; the offboard let go (exit {TAKEN_OVER_EXIT})", file=sys.stderr)
         return TAKEN_OVER_EXIT
     if out.completed:
         return 0

@@ -27,6 +27,7 @@ from collections.abc import Sequence
 
 from fxt_offboard import __version__
 from fxt_offboard.base.config import ConfigError
+from fxt_offboard.base.text import fit_lines, short_path
 from fxt_offboard.cli.commands import COMMANDS, HelpFormatter, UserError
 from fxt_offboard.mission.loader import bundled_missions
 
@@ -79,10 +80,17 @@ def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
     return p
 
 
+class _Fitted(logging.Formatter):
+    """Log lines fitted to 100 columns, as every line a command prints (README, "Output")."""
+
+    def format(self, record: logging.LogRecord) -> str:
+        return fit_lines(super().format(record))
+
+
 def _os_error(exc: OSError) -> str:
     name = errno.errorcode.get(exc.errno or 0, "")
     what = exc.strerror or str(exc)
-    where = f"{exc.filename}: " if exc.filename else ""
+    where = f"{short_path(str(exc.filename))}: " if exc.filename else ""
     hint = {errno.ENOSPC: "free some space", errno.EACCES: "give a writable path",
             errno.EROFS: "give a writable path", errno.ENOENT: "check the path"}.get(exc.errno or 0, "")
     return f"{where}{what}{f' ({name})' if name else ''}{f': {hint}' if hint else ''}"
@@ -103,7 +111,9 @@ def _dask_log_level(verbose: int) -> None:
 def main(argv: Sequence[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser(argv).parse_args(argv)
-    logging.basicConfig(level=logging.WARNING - 10 * min(args.verbose, 2), format="%(levelname)s %(name)s: %(message)s")
+    handler = logging.StreamHandler()
+    handler.setFormatter(_Fitted("%(levelname)s %(name)s: %(message)s"))
+    logging.basicConfig(level=logging.WARNING - 10 * min(args.verbose, 2), handlers=[handler])
     _dask_log_level(args.verbose)
     prog = f"fxt {args.command}"
     try:

@@ -23,7 +23,7 @@ from fxt_offboard.analysis.replay_ulog import (
 from fxt_offboard.analysis.rerun import rerun
 from fxt_offboard.analysis.restream import restream_to_url
 from fxt_offboard.analysis.results import Results, run_block
-from fxt_offboard.base.config import ConfigError
+from fxt_offboard.base.config import ConfigError, no_such_file
 from fxt_offboard.cli.common import (
     NOT_A_LOG_EXIT,
     RERUN_DIFFERS_EXIT,
@@ -33,6 +33,7 @@ from fxt_offboard.cli.common import (
     add_table_option,
     output_dir,
     output_file,
+    say,
 )
 from fxt_offboard.mavlink.tlog import TlogContents, read_tlog
 from fxt_offboard.mission import MetricWindows, Mission, load_mission, missions_dir
@@ -71,7 +72,7 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     path = Path(args.tlog)
     if not path.exists():
-        raise ConfigError(str(path), "", "an existing tlog file", "no such file")
+        raise no_such_file(path, "tlog file")
     if path.is_dir():
         raise ConfigError(str(path), "", "a tlog file", "a directory")
     output_file(args.json, "--json")
@@ -103,13 +104,13 @@ def run(args: argparse.Namespace) -> int:
         # matplotlib costs about half a second of start-up: only --plot pays it
         from fxt_offboard.analysis.replay_plots import write_generic_plots
 
-        say = (lambda text: None) if args.quiet else (lambda text: print(text, file=sys.stderr, flush=True))
-        say(f"drawing the figures into {args.plot} ...")
-        paths = write_generic_plots(contents, args.plot, summary, on_figure=lambda p: say(f"  {p.name}"))
+        note = (lambda text: None) if args.quiet else (lambda text: print(text, file=sys.stderr, flush=True))
+        note(f"drawing the figures into {args.plot} ...")
+        paths = write_generic_plots(contents, args.plot, summary, on_figure=lambda p: note(f"  {p.name}"))
         if ours is not None:
-            say("  the flight's own figures ...")
+            note("  the flight's own figures ...")
             paths += ours.plot(args.plot)
-        print(f"{len(paths)} plots written to {args.plot}: {', '.join(p.name for p in paths)}")
+        say(f"{len(paths)} plots written to {args.plot}: {', '.join(p.name for p in paths)}")
     if args.csv:
         paths = export_csv(contents, args.csv) + export_named_arrays(contents, args.csv)
         print(f"{len(paths)} CSV tables written to {args.csv}")
@@ -138,7 +139,7 @@ def _ulog(args: argparse.Namespace, path: Path) -> int:
         from fxt_offboard.analysis.replay_ulog_plots import write_ulog_plots  # matplotlib only for --plot
 
         paths = write_ulog_plots(ulog, args.plot)
-        print(f"{len(paths)} plots written to {args.plot}: {', '.join(p.name for p in paths)}")
+        say(f"{len(paths)} plots written to {args.plot}: {', '.join(p.name for p in paths)}")
     if args.csv:
         paths = export_ulog_csv(ulog, args.csv)
         print(f"{len(paths)} CSV tables written to {args.csv}")

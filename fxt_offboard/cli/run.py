@@ -25,6 +25,7 @@ from fxt_offboard.cli.common import (
     default_tlog,
     load_mission_arg,
     output_file,
+    say,
     signing_key,
 )
 from fxt_offboard.cli.fly import add_flight_options
@@ -96,14 +97,14 @@ def run(args: argparse.Namespace) -> int:
         ulogs[name] = r.ulogs
         if r.relay is not None:
             st = r.relay
-            print(f"link faults: dropped {st.dropped['down']}/{st.forwarded['down']} down, "
+            say(f"link faults: dropped {st.dropped['down']}/{st.forwarded['down']} down, "
                   f"{st.dropped['up']}/{st.forwarded['up']} up; duplicated {st.duplicated['down']} down, "
                   f"{st.duplicated['up']} up")
         if r.returncode == 2:  # fxt fly said why in one line (a tlog it could not write)
             return 2
         if r.returncode not in (0, 130, TAKEN_OVER_EXIT):
             kept = f"; tlog kept: {tlog}" if tlog.exists() else ""
-            print(f"fxt run: the flight with {name} failed (exit {r.returncode}){kept}", file=sys.stderr)
+            say(f"fxt run: the flight with {name} failed (exit {r.returncode}){kept}", file=sys.stderr)
             return FLIGHT_FAILED_EXIT
         interrupted = r.returncode == 130
         taken = r.returncode == TAKEN_OVER_EXIT
@@ -113,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as exc:
             if reason is None:
                 raise
-            print(f"fxt run: {reason} before {name} flew ({exc}); tlog kept: {tlog}", file=sys.stderr)
+            say(f"fxt run: {reason} before {name} flew ({exc}); tlog kept: {tlog}", file=sys.stderr)
             one = None
         if one is not None:
             if taken:
@@ -126,21 +127,21 @@ def run(args: argparse.Namespace) -> int:
             results.interrupted = name
             rc = 130
             break
-    print(f"mission {mission.name}, profile {args.profile}, output {args.output}, "
+    say(f"mission {mission.name}, profile {args.profile}, output {args.output}, "
           f"{'lockstep' if not args.realtime else 'real time'} over MAVLink (metrics from the tlog)")
     print(results.table(wide=args.wide), end="")
     if args.json:
         path = results.write_json(args.json, output=args.output, transport="mavlink-udp", command=command_line())
-        print(f"metrics written to {path}")
+        say(f"metrics written to {path}")
     for name in names:
         if tlogs[name].exists():
-            print(f"tlog: {tlogs[name]}")
+            say(f"tlog: {tlogs[name]}")
         for ulog in ulogs.get(name, ()):
-            print(f"flight log (the SITL's ULog): {ulog}")
+            say(f"flight log (the SITL's ULog): {ulog}")
     if rc == 130:
-        print(f"fxt run: interrupted while flying {results.interrupted}: reported as incomplete", file=sys.stderr)
+        say(f"fxt run: interrupted while flying {results.interrupted}: reported as incomplete", file=sys.stderr)
     elif rc == TAKEN_OVER_EXIT:
-        print("fxt run: the vehicle was taken from the offboard (a pilot, a ground station or a failsafe): "
+        say("fxt run: the vehicle was taken from the offboard (a pilot, a ground station or a failsafe): "
               "reported as incomplete, not scored as a complete mission", file=sys.stderr)
     return rc
 

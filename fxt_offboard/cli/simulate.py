@@ -19,6 +19,7 @@ from fxt_offboard.cli.common import (
     load_mission_arg,
     output_dir,
     output_file,
+    say,
 )
 from fxt_offboard.control.gains import load_profile
 
@@ -59,12 +60,12 @@ def write_outputs(res, args: argparse.Namespace, **json_extra) -> None:
         print(f"metrics written to {res.write_json(args.json, command=command_line(), **json_extra)}")
     if getattr(args, "plot", None):
         paths = res.plot(args.plot)
-        print(f"{len(paths)} plots written to {args.plot}: {', '.join(p.name for p in paths)}")
+        say(f"{len(paths)} plots written to {args.plot}: {', '.join(p.name for p in paths)}")
     for fmt in ("csv", "parquet"):
         folder = getattr(args, fmt, None)
         if folder:
             paths = res.export(folder, fmt)
-            print(f"{len(paths)} {fmt.upper()} flight logs written to {folder}: {', '.join(p.name for p in paths)}")
+            say(f"{len(paths)} {fmt.upper()} flight logs written to {folder}: {', '.join(p.name for p in paths)}")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -9,7 +9,7 @@ import signal
 import time
 from pathlib import Path
 
-from fxt_offboard.cli.common import RUNS_DIR, add_command, load_mission_arg, output_dir, port_free, signing_key
+from fxt_offboard.cli.common import RUNS_DIR, add_command, load_mission_arg, output_dir, port_free, say, signing_key
 from fxt_offboard.mavlink.px4 import mode_name
 from sitl.autopilot.log_store import LogStore
 from sitl.autopilot.server import SitlServer, serve_udp
@@ -73,7 +73,7 @@ class EventPrinter:
     """Watches a :class:`SitlServer` between ticks and prints a line when something changes: a client
     adopted on a link, the mode, arming, the failsafe, lockstep dropped or resumed, the flight over."""
 
-    def __init__(self, out=print):
+    def __init__(self, out=say):
         self.out = out
         self.srv: SitlServer | None = None
         self._peers: dict[str, object] = {}
@@ -153,7 +153,7 @@ def run(args: argparse.Namespace) -> int:
                                                                                else "")
     if not args.quiet:
         logging.getLogger("sitl.autopilot.server").addFilter(_QuietLockstepTimeout())
-        print(f"SITL {mission.name}: {clock}, MAVLink on udp {args.bind}:{args.port} -> {args.remote_port}"
+        say(f"SITL {mission.name}: {clock}, MAVLink on udp {args.bind}:{args.port} -> {args.remote_port}"
               + ("" if args.no_gcs else f", GCS {args.bind}:{args.gcs_port} -> {args.gcs_remote_port}")
               + ("" if store is None else f"; flight logs in {store.root}")
               + f"; waiting for a client ({STOP_HINT})", flush=True)
@@ -164,7 +164,7 @@ def run(args: argparse.Namespace) -> int:
                     px4_only=args.px4_only)
     c = srv.ap.counters
     if not args.quiet:
-        print(f"SITL stopped at t = {srv.sim_time:.3f} s: {srv.stats.ticks} ticks, {c.frames_in} frames in, "
+        say(f"SITL stopped at t = {srv.sim_time:.3f} s: {srv.stats.ticks} ticks, {c.frames_in} frames in, "
               f"{c.bad_frames} bad, {c.setpoints} setpoints ({c.setpoints_rejected} rejected), "
               f"{c.commands} commands, {c.stranger_ignored + c.foreign_ignored} ignored (not ours / not for us), "
               f"{srv.ap.unsigned_rejected} unsigned or badly signed, {srv.stats.peer_timeouts} lockstep timeouts"

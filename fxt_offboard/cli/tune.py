@@ -8,10 +8,11 @@ import logging
 import sys
 from pathlib import Path
 
-from fxt_offboard.base.config import ConfigError, did_you_mean
+from fxt_offboard.base.config import ConfigError
 from fxt_offboard.campaign.spec import load_campaign
-from fxt_offboard.cli.common import UserError, add_command, command_line, output_dir
+from fxt_offboard.cli.common import UserError, add_command, command_line, output_dir, say
 from fxt_offboard.control.controllers import CONTROLLERS
+from fxt_offboard.control.registry import unknown_controller
 from fxt_offboard.tuning.schema import load_schema
 
 __all__ = ["add_parser", "run"]
@@ -54,16 +55,14 @@ def _progress(quiet: bool):
         if quiet:
             return
         best = "-" if r.best is None else f"{r.best:.5g}"
-        print(f"trial {r.number:4d} {r.state:8s} {r.value:.5g}  best {best}  [{r.done}/{r.total}, "
+        say(f"trial {r.number:4d} {r.state:8s} {r.value:.5g}  best {best}  [{r.done}/{r.total}, "
               f"{r.elapsed_s:.0f} s]", file=sys.stderr, flush=True)
     return report
 
 
 def _check(args: argparse.Namespace) -> None:
     if args.controller.lower() not in CONTROLLERS:
-        hint = did_you_mean(args.controller.lower(), CONTROLLERS)
-        raise UserError(f"unknown controller {args.controller!r}{f' ({hint})' if hint else ''}: "
-                        f"one of {', '.join(CONTROLLERS)}")
+        raise UserError(unknown_controller(args.controller, list(CONTROLLERS), own=False))
     for opt in ("trials", "workers", "in_flight", "top"):
         v = getattr(args, opt)
         if v is not None and v < 1:
@@ -101,11 +100,11 @@ def run(args: argparse.Namespace) -> int:
     o = res.objective
     if res.selection is not None:
         sel = res.selection
-        print(f"validation on {sel.campaign.name}: " + ", ".join(
+        say(f"validation on {sel.campaign.name}: " + ", ".join(
             f"#{c.trial} {c.value:.5g}" + (f" ({c.failures} failed)" if c.failures else "") for c in sel.candidates)
             + f"; written #{sel.chosen.trial}")
-    print(f"{ctrl}: {res.finished} trials ({res.flown} flown now) in {res.wall_s:.0f} s; written #{res.best_trial} "
+    say(f"{ctrl}: {res.finished} trials ({res.flown} flown now) in {res.wall_s:.0f} s; written #{res.best_trial} "
           f"(objective {res.best_value:.5g}), its gains as written {o.value:.5g} (window RMSE {o.rmse:.4g}, saturation "
           f"{100 * o.saturation:.2f} %, {o.failures} failures)")
-    print(", ".join(str(p) for p in res.files))
+    say(", ".join(str(p) for p in res.files))
     return 0

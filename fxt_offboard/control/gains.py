@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from fxt_offboard.base.config import ConfigError, did_you_mean, field, from_table, load_toml
+from fxt_offboard.base.config import field, from_table, load_toml, not_found
 
 __all__ = [
     "Profile",
@@ -169,8 +169,7 @@ def profile_path(name_or_path: str | os.PathLike[str]) -> Path:
         return Path(s)
     if s in bundled_profiles():
         return Path(str(resources.files("fxt_offboard.control") / "profiles" / f"{s}.toml"))
-    raise ConfigError("", "profile", f"one of {', '.join(bundled_profiles())} or a .toml path", s,
-                      hint=did_you_mean(s, bundled_profiles()))
+    raise not_found("profile", s, bundled_profiles())
 
 
 def load_profile(name_or_path: str | os.PathLike[str]) -> Profile:

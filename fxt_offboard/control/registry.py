@@ -40,7 +40,7 @@ from typing import Any
 from fxt_offboard.base.airframe import Airframe
 from fxt_offboard.base.config import did_you_mean
 
-__all__ = ["ENTRY_POINT_GROUP", "ExternalController", "registered_controllers", "resolve_factory",
+__all__ = ["ENTRY_POINT_GROUP", "ExternalController", "registered_controllers", "resolve_factory", "unknown_controller",
            "build_external", "is_spec", "controller_names"]
 
 ENTRY_POINT_GROUP = "fxt_offboard.controllers"
@@ -94,6 +94,17 @@ def _load_file(path: Path) -> Any:
     return module
 
 
+def unknown_controller(name: str, known: list[str], own: bool) -> str:
+    """``unknown controller 'NAME'``: the closest known name, or the known names when they fit one
+    line (``own``: and that one's own law is named as module:attr)."""
+    hint = did_you_mean(name.lower(), known)
+    shown = name if len(name) <= 16 else name[:13] + "..."
+    if hint:
+        return f"unknown controller {shown!r}; {hint}"
+    names = ", ".join([*known, *(["module:attr"] if own else [])])
+    return f"unknown controller {shown!r} ({names if len(names) <= 40 else '--help lists them'})"
+
+
 def resolve_factory(name: str, builtins: tuple[str, ...] = ()) -> tuple[Callable[..., Any], str]:
     """The factory behind a controller name that is not built in, and the name to show for it.
 
@@ -105,10 +116,7 @@ def resolve_factory(name: str, builtins: tuple[str, ...] = ()) -> tuple[Callable
     if name in eps:
         return eps[name].load(), name
     if not is_spec(name):
-        known = [*builtins, *sorted(eps)]
-        hint = did_you_mean(name.lower(), known)
-        raise ValueError(f"unknown controller {name!r}{f' ({hint})' if hint else ''}: choose from "
-                         f"{', '.join(known)}, or your own as module:attr or file.py:attr")
+        raise ValueError(unknown_controller(name, [*builtins, *sorted(eps)], own=True))
     head, _, attr = name.rpartition(":")
     if head.endswith(".py"):
         module = _load_file(Path(head))

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from fxt_offboard.base.airframe import Airframe, airframe_path, bundled_airframes, load_airframe
-from fxt_offboard.base.config import ConfigError, check_keys, did_you_mean, field, from_table, load_toml
+from fxt_offboard.base.config import ConfigError, check_keys, field, from_table, load_toml, not_found
 from fxt_offboard.mission.disturbance_specs import DISTURBANCE_KINDS, DisturbanceSpec
 from fxt_offboard.mission.limits import MAX_STEPS, RATE_LIMIT_HZ, TIME_LIMIT_S
 from fxt_offboard.mission.mission import InitialState, MetricWindows, Mission, RefStep, Scenario, Sensors
@@ -78,12 +78,10 @@ def _resolve_mission_path(path: str | os.PathLike[str]) -> Path:
     if p.exists() or p.parent != Path("."):
         return p
     names = bundled_missions()
-    stem = p.stem if p.suffix == ".toml" else str(p)
     if p.suffix == "" and str(p) in names:
         return missions_dir() / f"{p}.toml"
     if p.suffix in ("", ".toml"):
-        raise ConfigError(str(p), "", f"a mission file or a bundled mission ({', '.join(names)})", "no such file",
-                          hint=did_you_mean(stem, names))
+        raise not_found("mission", str(p), names)
     return p
 
 

@@ -1,11 +1,12 @@
 """MAVSDK-Python's own example programs (``mavsdk_examples/``, copied unchanged) against
 ``fxt sitl --realtime``, run as a user runs them: ``python3 EXAMPLE.py``, with only the import of the
-gRPC package and the connection URL substituted. Those that end by themselves must end with exit
+gRPC package, the connection URL and the gRPC port substituted. Those that end by themselves must end with exit
 status 0 and the vehicle having done what the example intends; an example that needs hardware the
 SITL lacks (calibration) must fail fast and cleanly instead of hanging.
 
-Each example starts its own mavsdk_server on MAVSDK's default gRPC port (50051, bound by the server on
-all interfaces; only loopback traffic reaches it) and talks MAVLink on 127.0.0.1 only. Every run
+Each example starts its own mavsdk_server, on a free gRPC port instead of MAVSDK's default 50051
+(another mavsdk_server on the machine may hold that one, and the example would then fly that
+server's vehicle), and talks MAVLink on 127.0.0.1 only. Every run
 has a deadline, after which the example's whole process group (it and its mavsdk_server) is ended.
 """
 
@@ -22,7 +23,7 @@ from pathlib import Path
 
 import pytest
 
-from px4_rigs import LOOPBACK, ROOT, Sitl, _mavsdk_module, tail
+from px4_rigs import LOOPBACK, ROOT, Sitl, _mavsdk_module, free_tcp_port, tail
 
 pytestmark = [pytest.mark.third_party, pytest.mark.slow]
 
@@ -38,8 +39,10 @@ def _prepared(name: str, module: str, port: int, workdir: Path) -> Path:
 def _prepared_from(source: Path, module: str, port: int, workdir: Path) -> Path:
     src = source.read_text()
     src, n_import = re.subn(r"(?m)^from mavsdk(?=[. ])", f"from {module}", src)
-    assert n_import >= 1 and src.count(UPSTREAM_URL) == 1, f"{source.name} no longer looks as expected"
+    assert n_import >= 1 and src.count(UPSTREAM_URL) == 1 and src.count("System()") == 1, \
+        f"{source.name} no longer looks as expected"
     src = src.replace(UPSTREAM_URL, f"udpin://{LOOPBACK}:{port}")
+    src = src.replace("System()", f"System(port={free_tcp_port()})")
     path = workdir / source.name
     path.write_text(src)
     return path

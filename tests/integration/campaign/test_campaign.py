@@ -318,6 +318,8 @@ def test_a_second_campaign_on_a_folder_being_flown_is_one_line(tmp_path):
     try:
         # (the dashboard's line comes once the folder is locked and its manifest written)
         _lines_until(p, lambda ln: ln.startswith("Dask dashboard"))
+        # (and held there, lock and all, however long the second one takes to start on a busy machine)
+        os.kill(p.pid, signal.SIGSTOP)
         # When a second one is started on the same folder with --resume
         r = _fxt("campaign", str(src), "--out", str(out), "--resume", "-q")
         # Then it is refused in one line naming the process flying it, exit 2

@@ -42,8 +42,8 @@ def test_a_command_imports_only_itself():
 @pytest.mark.parametrize("name", list(COMMANDS))
 def test_every_summary_is_the_commands_own(name):
     """The top-level list and the full parser name each command with the same summary."""
-    full = [a for a in build_parser()._actions if a.dest == "command"][0]
-    lazy = [a for a in build_parser(["--help"])._actions if a.dest == "command"][0]
+    full = next(a for a in build_parser()._actions if a.dest == "command")
+    lazy = next(a for a in build_parser(["--help"])._actions if a.dest == "command")
     helps = {a.dest: a.help for a in full._choices_actions}
     assert helps == {a.dest: a.help for a in lazy._choices_actions}
     assert helps[name] == COMMANDS[name]

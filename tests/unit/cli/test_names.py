@@ -1,5 +1,6 @@
-"""A mistyped name (mission, controller, profile, campaign) is one line, exit 2, listing what there
-is and the closest name; a mission given where a campaign is expected says so."""
+"""A mistyped name (mission, controller, profile, campaign) is one line of at most 100 columns,
+exit 2, naming the closest name, or else what there is (or where to see it: the lists of bundled
+missions and campaigns do not fit one line); a mission given where a campaign is expected says so."""
 
 from __future__ import annotations
 
@@ -18,12 +19,18 @@ def test_the_closest_name_is_suggested_and_only_a_close_one():
 
 
 @pytest.mark.parametrize(("argv", "says"), [
-    (["simulate", "paper_step", "-q"], ["did you mean 'paper_steps'?", "hover", "step_z"]),
+    (["simulate", "paper_step", "-q"], ["no mission", "'paper_step'", "did you mean 'paper_steps'?"]),
     (["simulate", "paper_step.toml", "-q"], ["did you mean 'paper_steps'?"]),
-    (["simulate", "hover", "--controller", "afxdobc", "-q"], ["did you mean 'afxtdobc'?", "module:attr"]),
-    (["simulate", "hover", "--profile", "recomended", "-q"], ["did you mean 'recommended'?", "saturation_aware"]),
-    (["campaign", "robustnes", "-q"], ["did you mean 'robustness'?", "fxt_settling"]),
+    (["simulate", "xyzzy", "-q"], ["no mission", "'xyzzy'", "(--help lists them)"]),
+    (["simulate", "x" * 300, "-q"], ["xxxxxxxxxxxxxxx...xxxxxxxxxxxxxxxxxxxxxx:", "File name too long"]),
+    (["simulate", "x" * 200, "-q"], ["no mission", "'xxxxxxxxxxxxxxxxxxxxx...'"]),
+    (["simulate", "hover", "--controller", "afxdobc", "-q"], ["did you mean 'afxtdobc'?"]),
+    (["simulate", "hover", "--controller", "pid", "-q"], ["'pid'", "afxtdobc, esobc, ftbc, bc, module:attr"]),
+    (["simulate", "hover", "--profile", "recomended", "-q"], ["did you mean 'recommended'?"]),
+    (["campaign", "robustnes", "-q"], ["did you mean 'robustness'?"]),
+    (["campaign", "nothing_like_it", "-q"], ["no campaign", "(--help lists them)"]),
     (["tune", "esbc", "--train", "tuning_train"], ["did you mean 'esobc'?"]),
+    (["tune", "pid", "--train", "tuning_train"], ["'pid'", "afxtdobc, esobc, ftbc, bc"]),
 ])
 def test_a_mistyped_name_is_one_line_with_the_closest(tmp_path, monkeypatch, capsys, argv, says):
     monkeypatch.chdir(tmp_path)
@@ -31,6 +38,7 @@ def test_a_mistyped_name_is_one_line_with_the_closest(tmp_path, monkeypatch, cap
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1, err
     assert all(s in err[0] for s in says), err[0]
+    assert len(err[0]) <= 100, err[0]
     assert not list(tmp_path.iterdir())  # (refused before anything was written)
 
 
