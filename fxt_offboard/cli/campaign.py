@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from fxt_offboard.campaign.spec import bundled_campaigns, load_campaign
-from fxt_offboard.cli.common import UserError, add_command, command_line, output_dir, say
+from fxt_offboard.cli.common import UserError, add_command, command_line, cores_ready, output_dir, say
 
 __all__ = ["add_parser", "run"]
 
@@ -67,6 +67,10 @@ def run(args: argparse.Namespace) -> int:
         raise UserError(f"--workers: expected a number >= 1, got {args.workers}")
     out = output_dir(args.out or Path("campaigns") / camp.name, "--out")
     prog = _Progress(args.quiet)
+    if args.scheduler is None:  # an embedded cluster's workers then load what this process compiled
+        from fxt_offboard.sim.parallel import fly_group
+
+        cores_ready((fly_group,), args.quiet)
     try:
         res = run_campaign(camp, out, scheduler=args.scheduler, workers=args.workers, resume=args.resume,
                            progress=prog, on_dashboard=None if args.quiet else

@@ -22,9 +22,11 @@ from fxt_offboard.control.registry import controller_names
 from fxt_offboard.mavlink.ports import PortInUse, check_udp_bindable
 from fxt_offboard.mavlink.signing import SigningError, load_key
 from fxt_offboard.mission import Mission, load_mission
+from fxt_offboard.sim.warm import ready
 
 __all__ = ["Progress", "controllers", "load_mission_arg", "signing_key", "command_line", "UserError", "HelpFormatter",
-           "add_command", "say", "output_file", "output_dir", "add_table_option", "default_tlog", "port_free"]
+           "add_command", "say", "cores_ready", "output_file", "output_dir", "add_table_option", "default_tlog",
+           "port_free"]
 
 RUNS_DIR = Path("runs")
 """Where ``fxt run`` and ``fxt fly`` keep their tlogs when neither --tlog nor --json says where."""
@@ -35,6 +37,12 @@ RUNS_DIR = Path("runs")
 FLIGHT_FAILED_EXIT = 1  # fxt fly / fxt run: the flight could not be flown (no autopilot, link lost)
 NOT_A_LOG_EXIT = 3  # fxt replay: the file holds no MAVLink frame and is no ULog
 RERUN_DIFFERS_EXIT = 4  # fxt replay --rerun: the re-run does not reproduce the logged commands
+
+def cores_ready(cores, quiet: bool) -> None:
+    """Compile or load the compiled cores a command flies before it starts timing anything, saying
+    so on stderr when they are being compiled (:func:`~fxt_offboard.base.compiled.ready`)."""
+    ready(cores, None if quiet else (lambda text: print(text, file=sys.stderr, flush=True)))
+
 
 def say(text: str, file=None, flush: bool = False) -> None:
     """Print ``text`` with its lines fitted to 100 columns (:func:`~fxt_offboard.base.text.fit_lines`)."""

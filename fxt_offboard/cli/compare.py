@@ -15,11 +15,13 @@ from fxt_offboard.cli.common import (
     add_table_option,
     command_line,
     controllers,
+    cores_ready,
     load_mission_arg,
     output_dir,
     say,
 )
 from fxt_offboard.control.gains import load_profile
+from fxt_offboard.sim.simulate import FLIGHT_CORES
 
 __all__ = ["add_parser", "run"]
 
@@ -48,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
     names = controllers(args.controller)
     out = output_dir(args.out or Path("report") / f"{mission.name}-{profile.name}", "--out")
+    cores_ready(FLIGHT_CORES, args.quiet)
     res = study.simulate(mission, names, profile,
                          progress=None if args.quiet else (lambda name: Progress(f"{name} on {mission.name}")))
     if res.interrupted:

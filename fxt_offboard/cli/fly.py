@@ -21,12 +21,14 @@ from fxt_offboard.cli.common import (
     add_table_option,
     check_lockstep_rates,
     controllers,
+    cores_ready,
     default_tlog,
     load_mission_arg,
     output_file,
     say,
     signing_key,
 )
+from fxt_offboard.control.cascade import cascade_step
 from fxt_offboard.control.gains import load_profile
 from fxt_offboard.mavlink.ports import udp_port_holder
 from fxt_offboard.mavlink.transport import endpoint_from_url
@@ -132,6 +134,7 @@ def run(args: argparse.Namespace) -> int:
     # a separate process flies against a separate SITL process: busy-poll in lockstep
     options = FlyOptions(output=args.output, lockstep=not args.realtime, spin=True,
                          rt_priority=10 if args.realtime else 0, delay_comp=not args.no_delay_comp)
+    cores_ready((cascade_step,), args.quiet)  # (the controller's; before the flight's first tick)
     try:
         out = fly_mission(mission, name[0], profile, options, args.connect.strip(), tlog,
                           progress=None if args.quiet else Progress(f"{name[0]} over MAVLink"), signing_key=key)

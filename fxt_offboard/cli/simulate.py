@@ -16,12 +16,14 @@ from fxt_offboard.cli.common import (
     add_table_option,
     command_line,
     controllers,
+    cores_ready,
     load_mission_arg,
     output_dir,
     output_file,
     say,
 )
 from fxt_offboard.control.gains import load_profile
+from fxt_offboard.sim.simulate import FLIGHT_CORES
 
 __all__ = ["add_parser", "run", "write_outputs"]
 
@@ -76,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
     for opt in ("plot", "csv", "parquet"):
         output_dir(getattr(args, opt), f"--{opt}")
     _check_parquet(args)
+    cores_ready(FLIGHT_CORES, args.quiet)
     res = simulate(mission, names, profile,
                    progress=None if args.quiet else (lambda name: Progress(f"{name} on {mission.name}")))
     if res.interrupted:

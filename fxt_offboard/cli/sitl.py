@@ -9,8 +9,18 @@ import signal
 import time
 from pathlib import Path
 
-from fxt_offboard.cli.common import RUNS_DIR, add_command, load_mission_arg, output_dir, port_free, say, signing_key
+from fxt_offboard.cli.common import (
+    RUNS_DIR,
+    add_command,
+    cores_ready,
+    load_mission_arg,
+    output_dir,
+    port_free,
+    say,
+    signing_key,
+)
 from fxt_offboard.mavlink.px4 import mode_name
+from fxt_offboard.plant.kernels import advance
 from sitl.autopilot.log_store import LogStore
 from sitl.autopilot.server import SitlServer, serve_udp
 
@@ -135,6 +145,7 @@ def run(args: argparse.Namespace) -> int:
     port_free(args.bind, args.port, "--port")
     if not args.no_gcs:
         port_free(args.bind, args.gcs_port, "--gcs-port")
+    cores_ready((advance,), args.quiet)  # (the plant's; before the first client connects)
     stop = {"flag": False, "interrupted": False}
     events = EventPrinter() if not args.quiet else None
 

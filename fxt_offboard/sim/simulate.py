@@ -36,14 +36,20 @@ from fxt_offboard.mission import Mission
 from fxt_offboard.mission.scenario import SensorNoise, build_plant, delay_ticks, disturbance_onsets, initial_plant_state
 from fxt_offboard.sim import engine as E
 from fxt_offboard.sim.flightlog import FlightLog, FlightMeta
+from fxt_offboard.sim.warm import ready
 
-__all__ = ["simulate", "ProgressFn", "FlightArrays", "flight_arrays", "flight_meta", "flight_bytes",
-           "check_flight_memory", "ENGINES"]
+__all__ = ["simulate", "FLIGHT_CORES", "STEPWISE_CORES", "ProgressFn", "FlightArrays", "flight_arrays",
+           "flight_meta", "flight_bytes", "check_flight_memory", "ENGINES"]
 
 log = logging.getLogger(__name__)
 
 ProgressFn = Callable[[float], None]
 ENGINES = ("auto", "compiled", "stepwise")
+
+#: the compiled cores a flight of a built-in controller runs (the cascade, and the loop that links
+#: it with the plant and the log), and those around a controller stepped from Python
+FLIGHT_CORES = (C.cascade_step, E.fly_ticks)
+STEPWISE_CORES = (E.measure_tick, E.record_tick)
 
 
 @dataclass(frozen=True)
@@ -127,8 +133,10 @@ def simulate(
     if engine == "compiled" and type(ctrl) is not CascadeController:
         raise ValueError(f"controller {ctrl.name!r} is not built in: only the stepwise engine can fly it")
     rows = np.empty((fa.n_ticks, E.LOG_WIDTH))
+    compiled_path = type(ctrl) is CascadeController and engine != "stepwise"
+    ready(FLIGHT_CORES if compiled_path else STEPWISE_CORES)  # (never timed as part of the flight)
     wall0 = time.perf_counter()
-    if type(ctrl) is CascadeController and engine != "stepwise":
+    if isinstance(ctrl, CascadeController) and compiled_path:
         flown = _fly_compiled(ctrl, fa, rows, progress)
     else:
         flown = _fly_stepwise(ctrl, fa, rows, progress)

@@ -6,7 +6,8 @@ the cores in different orders compile them side by side; the cross-process lock 
 :mod:`fxt_offboard.base.compiled` keeps them (and any other process started meanwhile, such as a
 LocalCluster's workers) from compiling a core twice. With a filled cache each process only loads.
 
-``python -m fxt_offboard.sim.warm`` fills the cache and waits; :func:`start` does it in the
+:func:`ready` compiles or loads the cores a command flies before it times anything, announcing
+a compile. ``python -m fxt_offboard.sim.warm`` fills the cache and waits; :func:`start` does it in the
 background (the test suite starts it first thing, so that the flights of its first tests load the
 cores instead of compiling them one by one).
 """
@@ -16,6 +17,10 @@ from __future__ import annotations
 import argparse
 import subprocess
 import sys
+import threading
+import time
+from collections.abc import Callable, Iterable
+from typing import Any
 
 from fxt_offboard.base.compiled import Compiled, jit_disabled
 from fxt_offboard.control import cascade as C
@@ -23,7 +28,7 @@ from fxt_offboard.plant import kernels as K
 from fxt_offboard.sim import engine as E
 from fxt_offboard.sim import parallel as P
 
-__all__ = ["CORES", "ORDERS", "load", "start"]
+__all__ = ["CORES", "ORDERS", "load", "start", "ready", "COMPILE_NOTE"]
 
 #: every compiled core by name
 CORES: dict[str, Compiled] = {
@@ -38,6 +43,30 @@ ORDERS: tuple[tuple[str, ...], ...] = (
     ("cascade", "fly_ticks", "fly_group"),
     ("advance", "derivatives", "truth", "measure", "record", "fly_group", "fly_ticks", "cascade"),
 )
+
+
+#: loading the cores from numba's cache takes well under this; a load still going then is a compile
+ANNOUNCE_AFTER_S = 1.0
+COMPILE_NOTE = "compiling the flight cores, once (about 15 s; later runs load them in under a second) ..."
+
+
+def ready(cores: Iterable[Compiled[Any, Any]], announce: Callable[[str], object] | None = None,
+          after_s: float = ANNOUNCE_AFTER_S) -> float:
+    """Compile or load ``cores`` now, before any flight is timed (a run's wall time and real-time
+    factor never include the compiler); ``announce(COMPILE_NOTE)`` once if that takes longer than
+    ``after_s``, as it does only when they are compiled. Returns the seconds it took."""
+    t0 = time.perf_counter()
+    timer = threading.Timer(after_s, announce, (COMPILE_NOTE,)) if announce is not None else None
+    if timer is not None:
+        timer.daemon = True
+        timer.start()
+    try:
+        for core in cores:
+            core.load()
+    finally:
+        if timer is not None:
+            timer.cancel()
+    return time.perf_counter() - t0
 
 
 def load(names=tuple(CORES)) -> None:
