@@ -104,8 +104,10 @@ def main(argv: list[str] | None = None) -> int:
         if not args.skip_cold:
             warm, _ = _median([*FXT, "simulate", "paper_steps", "-q"], cwd, args.repeat)
             with tempfile.TemporaryDirectory(prefix="fxt-cold-cache-") as cache:
-                cold, _, _ = _timed([*FXT, "simulate", "paper_steps", "-q"], cwd, {**os.environ, "NUMBA_CACHE_DIR": cache})
-            _line("first fxt simulate paper_steps: cold - warm", f"{cold - warm:.1f} s", "<= 10 s", cold - warm <= 10.0)
+                env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+                cold, _, _ = _timed([*FXT, "simulate", "paper_steps", "-q"], cwd, env)
+            gap = cold - warm
+            _line("first fxt simulate paper_steps: cold - warm", f"{gap:.1f} s", "<= 10 s", gap <= 10.0)
             print(f"{'':<44} (cold {cold:.1f} s, warm {warm:.2f} s)")
         run = [*FXT, "run", "paper_steps", "-q", "--json", "run.json"]
         quiet, cpu_q = _median(run, cwd, args.repeat)
