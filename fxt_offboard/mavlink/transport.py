@@ -7,6 +7,7 @@ from __future__ import annotations
 import collections
 import errno
 import logging
+import os
 import select
 import socket
 import time
@@ -231,12 +232,19 @@ class MemoryPipe:
         self.other = None
 
 
+_yield = getattr(os, "sched_yield", lambda: None)  # (not on every platform)
+
+
 def spin_readable(endpoints: Sequence, spin_s: float) -> bool:
     """Poll (without sleeping) up to ``spin_s`` seconds for data on socket endpoints.
 
     Lockstep ping-pong between two processes is dominated by the wake-up latency of a blocking
     wait (a few hundred microseconds on a virtual machine); spinning for about one tick's compute
-    time first keeps the peer's answer on a hot core.
+    time first keeps the peer's answer on a hot core. Each empty poll yields the core
+    (``sched_yield``): on a machine busy with other work, a spinning process that keeps its core
+    takes it from the very peer it waits for. Measured on the lockstep ``fxt run paper_steps`` (2
+    cores, farm-bench medians): beside one CPU hog 57 s without yielding, 17 s yielding at every
+    poll, 28 s yielding only after 150 us; quiet, yielding costs 4-11 %.
     """
     fds = [e for e in endpoints if not isinstance(e, MemoryPipe)]
     if not fds:
@@ -248,6 +256,7 @@ def spin_readable(endpoints: Sequence, spin_s: float) -> bool:
             return True
         if time.perf_counter() >= end:
             return False
+        _yield()
 
 
 def wait_readable(endpoints: Sequence, timeout: float) -> bool:
