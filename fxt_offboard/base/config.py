@@ -25,8 +25,6 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any, TypeVar
 
-from fxt_offboard.base.text import short_path
-
 T = TypeVar("T")
 
 __all__ = ["ConfigError", "did_you_mean", "not_found", "no_such_file", "field", "from_table", "load_toml",
@@ -40,7 +38,7 @@ class ConfigError(ValueError):
         self.source = source
         self.key = key
         self.expected = expected
-        where = f"{short_path(source)}: " if source else ""
+        where = f"{source}: " if source else ""
         key_txt = f"key '{key}'" if key else "file"
         msg = f"{where}{key_txt}: expected {expected}"
         if got is not dataclasses.MISSING:
@@ -56,9 +54,9 @@ GOT_CHARS = 40
 
 
 def no_such_file(path: str | os.PathLike[str], what: str) -> ConfigError:
-    """``PATH: no such WHAT`` (``what``: "tlog file", "TOML file"), the path shortened to fit one line."""
+    """``PATH: no such WHAT`` (``what``: "tlog file", "TOML file"; the path whole, as given)."""
     exc = ConfigError(str(path), "", f"an existing {what}", "no such file")
-    exc.args = (f"{short_path(str(path))}: no such {what}",)
+    exc.args = (f"{path}: no such {what}",)
     return exc
 
 

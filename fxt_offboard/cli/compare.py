@@ -61,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
     files = [p.name for p in res.report_files]
     say(f"report written to {out}/ ({len(files)} files: {', '.join(files)}); open {out / 'index.html'}")
     if res.interrupted:
-        say(f"fxt compare: interrupted while flying {res.interrupted}; the report holds "
+        print(f"fxt compare: interrupted while flying {res.interrupted}; the report holds "
             f"{', '.join(res) or 'no controller'}", file=sys.stderr)
         return 130
     return 0

@@ -48,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
     pairs(args.profiles, ctrls)  # (a profile that does not load fails before any folder is made)
     out = output_dir(args.out or Path("tuning") / "evaluation", "--out")
     def progress(done: int, total: int, cell: Cell) -> None:
-        say(f"{done}/{total}: {cell.controller} {cell.profile} on {cell.campaign}: objective "
+        print(f"{done}/{total}: {cell.controller} {cell.profile} on {cell.campaign}: objective "
               f"{cell.objective.value:.4g}", file=sys.stderr, flush=True)
 
     cells = evaluate_profiles(camps, args.profiles, ctrls, args.scheduler, args.workers,

@@ -12,6 +12,7 @@ from pathlib import Path
 from fxt_offboard.analysis.metrics import period_jitter
 from fxt_offboard.analysis.study import score_tlog
 from fxt_offboard.base.config import ConfigError
+from fxt_offboard.base.text import short_path
 from fxt_offboard.cli.common import (
     FLIGHT_FAILED_EXIT,
     Progress,
@@ -141,12 +142,12 @@ def run(args: argparse.Namespace) -> int:
     except NoAutopilot as exc:
         if tlog is not None and tlog.is_file() and tlog.stat().st_size == 0:
             tlog.unlink()  # (nothing was flown, nothing was heard: no empty tlog left behind)
-        say(f"fxt fly: {exc} on {args.connect.strip()}: start one (fxt sitl {args.mission} in another terminal, "
-              f"or PX4's SITL), or give its address with --connect", file=sys.stderr)
+        print(f"fxt fly: {exc} on {args.connect.strip()}: start fxt sitl {args.mission} (or PX4's SITL), "
+              "or give --connect", file=sys.stderr)
         return FLIGHT_FAILED_EXIT
     except FlightError as exc:
         kept = f"; tlog kept: {tlog}" if tlog and tlog.exists() and tlog.stat().st_size else ""
-        say(f"fxt fly: {exc}{kept}", file=sys.stderr)
+        print(f"fxt fly: {exc}{kept}", file=sys.stderr)
         return FLIGHT_FAILED_EXIT
     _print_outcome(out, mission, tlog)
     if not args.no_metrics and tlog is not None:
@@ -157,11 +158,11 @@ def run(args: argparse.Namespace) -> int:
             say(f"(no metrics: {exc})")
         say(f"tlog: {tlog}")
     if out.tlog_error is not None:
-        say(f"fxt fly: error: the tlog {tlog} could not be written ({out.tlog_error}): logging stopped, "
-              "the flight went on", file=sys.stderr)
+        print(f"fxt fly: error: tlog {short_path(str(tlog), 24)} stopped ({out.tlog_error}); the flight went on",
+              file=sys.stderr)
         return 2
     if out.taken_over and not out.reason.startswith("interrupted"):
-        say(f"fxt fly: {out.reason}; the offboard let go (exit {TAKEN_OVER_EXIT})", file=sys.stderr)
+        print(f"fxt fly: {out.reason}: let go (exit {TAKEN_OVER_EXIT})", file=sys.stderr)
         return TAKEN_OVER_EXIT
     if out.completed:
         return 0

@@ -27,7 +27,7 @@ from collections.abc import Sequence
 
 from fxt_offboard import __version__
 from fxt_offboard.base.config import ConfigError
-from fxt_offboard.base.text import fit_lines, short_path
+from fxt_offboard.base.text import fit_lines
 from fxt_offboard.cli.commands import COMMANDS, HelpFormatter, UserError
 from fxt_offboard.mission.loader import bundled_missions
 
@@ -90,7 +90,7 @@ class _Fitted(logging.Formatter):
 def _os_error(exc: OSError) -> str:
     name = errno.errorcode.get(exc.errno or 0, "")
     what = exc.strerror or str(exc)
-    where = f"{short_path(str(exc.filename))}: " if exc.filename else ""
+    where = f"{exc.filename}: " if exc.filename else ""
     hint = {errno.ENOSPC: "free some space", errno.EACCES: "give a writable path",
             errno.EROFS: "give a writable path", errno.ENOENT: "check the path"}.get(exc.errno or 0, "")
     return f"{where}{what}{f' ({name})' if name else ''}{f': {hint}' if hint else ''}"

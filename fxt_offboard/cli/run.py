@@ -104,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
             return 2
         if r.returncode not in (0, 130, TAKEN_OVER_EXIT):
             kept = f"; tlog kept: {tlog}" if tlog.exists() else ""
-            say(f"fxt run: the flight with {name} failed (exit {r.returncode}){kept}", file=sys.stderr)
+            print(f"fxt run: the flight with {name} failed (exit {r.returncode}){kept}", file=sys.stderr)
             return FLIGHT_FAILED_EXIT
         interrupted = r.returncode == 130
         taken = r.returncode == TAKEN_OVER_EXIT
@@ -114,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
         except ValueError as exc:
             if reason is None:
                 raise
-            say(f"fxt run: {reason} before {name} flew ({exc}); tlog kept: {tlog}", file=sys.stderr)
+            print(f"fxt run: {reason} before {name} flew ({exc}); tlog kept: {tlog}", file=sys.stderr)
             one = None
         if one is not None:
             if taken:
@@ -139,9 +139,9 @@ def run(args: argparse.Namespace) -> int:
         for ulog in ulogs.get(name, ()):
             say(f"flight log (the SITL's ULog): {ulog}")
     if rc == 130:
-        say(f"fxt run: interrupted while flying {results.interrupted}: reported as incomplete", file=sys.stderr)
+        print(f"fxt run: interrupted while flying {results.interrupted}: reported as incomplete", file=sys.stderr)
     elif rc == TAKEN_OVER_EXIT:
-        say("fxt run: the vehicle was taken from the offboard (a pilot, a ground station or a failsafe): "
+        print("fxt run: the vehicle was taken from the offboard (a pilot, a ground station or a failsafe): "
               "reported as incomplete, not scored as a complete mission", file=sys.stderr)
     return rc
 

@@ -55,7 +55,7 @@ def _progress(quiet: bool):
         if quiet:
             return
         best = "-" if r.best is None else f"{r.best:.5g}"
-        say(f"trial {r.number:4d} {r.state:8s} {r.value:.5g}  best {best}  [{r.done}/{r.total}, "
+        print(f"trial {r.number:4d} {r.state:8s} {r.value:.5g}  best {best}  [{r.done}/{r.total}, "
               f"{r.elapsed_s:.0f} s]", file=sys.stderr, flush=True)
     return report
 

@@ -54,7 +54,7 @@ class PilotWatch:
     def _why(heartbeat, armed: bool, mode: tuple[int, int]) -> str:
         name = mode_name(*mode)
         if not armed:
-            return f"taken over: the vehicle was disarmed in flight (mode {name})"
+            return f"taken over: disarmed in flight (mode {name})"
         if heartbeat.system_status == mavlink.MAV_STATE_CRITICAL:
-            return f"taken over: the autopilot's failsafe switched to {name}"
-        return f"taken over: the autopilot left OFFBOARD for {name} (a pilot or a ground station)"
+            return f"taken over: the failsafe switched to {name}"
+        return f"taken over: left OFFBOARD for {name} (a pilot or a ground station)"

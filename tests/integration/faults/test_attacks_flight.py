@@ -347,8 +347,8 @@ def test_out_of_range_safety_parameters_are_refused_and_the_value_kept(name, val
 
 # ----------------------------------------------------------------------------- fxt fly's exit status
 @pytest.mark.parametrize("outcome, status, words", [
-    ({"completed": False, "reason": "taken over: the autopilot left OFFBOARD for AUTO.LOITER (a pilot or a ground "
-                                   "station)", "taken_over": True}, TAKEN_OVER_EXIT, "AUTO.LOITER"),
+    ({"completed": False, "reason": "taken over: left OFFBOARD for AUTO.LOITER (a pilot or a ground station)",
+      "taken_over": True}, TAKEN_OVER_EXIT, "AUTO.LOITER"),
     ({"completed": True, "reason": "mission complete", "tlog_error": "No space left on device; 4096 bytes kept"}, 2,
      "No space left on device"),
 ])
@@ -365,3 +365,4 @@ def test_fxt_fly_says_in_one_line_why_it_let_go_or_lost_its_log(outcome, status,
     # Then it exits with that status and one line naming why
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
     assert rc == status and len(err) == 1 and words in err[0] and err[0].startswith("fxt fly:"), (rc, err)
+    assert len(err[0]) <= 100, err[0]

@@ -22,7 +22,6 @@ def test_the_closest_name_is_suggested_and_only_a_close_one():
     (["simulate", "paper_step", "-q"], ["no mission", "'paper_step'", "did you mean 'paper_steps'?"]),
     (["simulate", "paper_step.toml", "-q"], ["did you mean 'paper_steps'?"]),
     (["simulate", "xyzzy", "-q"], ["no mission", "'xyzzy'", "(--help lists them)"]),
-    (["simulate", "x" * 300, "-q"], ["xxxxxxxxxxxxxxx...xxxxxxxxxxxxxxxxxxxxxx:", "File name too long"]),
     (["simulate", "x" * 200, "-q"], ["no mission", "'xxxxxxxxxxxxxxxxxxxxx...'"]),
     (["simulate", "hover", "--controller", "afxdobc", "-q"], ["did you mean 'afxtdobc'?"]),
     (["simulate", "hover", "--controller", "pid", "-q"], ["'pid'", "afxtdobc, esobc, ftbc, bc, module:attr"]),

@@ -104,7 +104,7 @@ def test_controller_names_keep_specs_as_written(hold_file):
 
 
 @pytest.mark.parametrize("name, says", [
-    ("pid", "choose from afxtdobc, esobc, ftbc, bc"),
+    ("pid", "afxtdobc, esobc, ftbc, bc, module:attr"),
     ("missing_file.py:PD", "does not exist"),
     ("no_such_module_xyz:PD", "cannot import"),
     ("hold_ctrl.py:Nothing", "no callable 'Nothing'"),
