@@ -22,16 +22,11 @@ name = "tiny"
 mission = "step_z"
 controllers = ["afxtdobc", "bc"]
 profiles = ["recommended"]
-seed = 3
-samples = 2
 batch_size = 1
-noise_seed = "per_run"
 
-[[campaign.sample]]
+[[campaign.grid]]
 key = "mission.scenario.mass_scale"
-dist = "uniform"
-low = 0.9
-high = 1.1
+values = [0.95, 1.05]
 """
 
 WIDTH = 100
