@@ -116,9 +116,10 @@ class RerunReport:
                 what.append(f"controller {self.controller} instead of {self.logged_controller}")
             if self.profile != self.logged_profile:
                 what.append(f"profile {self.profile} instead of {self.logged_profile}")
-            lines.append(f"  rerun with : {self.controller} / profile {self.profile} -- a DIFFERENT controller "
-                         f"({'; '.join(what)}): fed the recorded states open loop, differences show how it "
-                         f"would have commanded the same flight")
+            lines.append(f"  rerun with : {self.controller} / profile {self.profile} -- a DIFFERENT controller:")
+            lines += [f"               {w}" for w in what]
+            lines.append("               fed the recorded states open loop: the differences show how it would")
+            lines.append("               have commanded the same flight")
         extra = []
         if self.skipped_ticks:
             extra.append(f"{self.skipped_ticks} unanswered ticks skipped")
@@ -148,11 +149,12 @@ class RerunReport:
                 if s.first_diff_component is not None and s.components > 1:
                     first += f" [{s.first_diff_component}]"
                 first += f" rerun {_num(s.first_diff_rerun, 7)} log {_num(s.first_diff_logged, 7)}"
-            nan = f" ({s.nan_mismatch} NaN/number)" if s.nan_mismatch else ""
+            nan = f"{s.nan_mismatch} ticks NaN vs a number" if s.nan_mismatch else ""
             lines.append(f"  {s.name:<18} {s.source:<8} {s.unit:<8} {s.ticks:>6} {_num(s.max_abs):>11} "
-                         f"{_num(s.rms):>11} {s.differing_ticks:>6}  {res}{nan}")
-            if first:
-                lines.append(f"  {'':<18} first difference: {first}")
+                         f"{_num(s.rms):>11} {s.differing_ticks:>6}  {res}")
+            if first or nan:
+                detail = "; ".join(x for x in (f"first difference: {first}" if first else "", nan) if x)
+                lines.append(f"  {'':<18} {detail}")
         lines.append("")
         for k, v in self.unmatched.items():
             if v:
@@ -167,7 +169,8 @@ class RerunReport:
             why = "as expected for a different controller/profile" if not self.same_controller else \
                 "the controller that flew does not reproduce its own log"
             lines.append(f"RESULT: DIFFERENT ({why}) -- {len(self.differing)} of {len(self.signals)} signals "
-                         f"differ: {names}")
+                         "differ:")
+            lines.append(f"  {names}")
             if self.same_controller and self.references.startswith("logged"):
                 lines.append("  hint: the logged references are float32; if the mission's are not exactly "
                              "representable (e.g. yaw pi/4), pass mission= for the ones the offboard used")

@@ -121,7 +121,7 @@ class EventPrinter:
             self._flown = self._flown or cmd.armed
             self._say("armed" if cmd.armed else "disarmed")
             if not cmd.armed and self._flown:
-                self._say(f"flight over: landed and disarmed; still serving for the next flight ({STOP_HINT})")
+                self._say(f"flight over: landed and disarmed; serving the next flight ({STOP_HINT})")
         logger = srv.ap.logger
         if logger is not None and len(logger.files) > self._logs:
             for path in logger.files[self._logs:]:

@@ -119,7 +119,8 @@ def test_replay_names_every_file_it_wrote(run2, tmp_path):
     r = _ok(_fxt("replay", str(tlog), "--plot", str(tmp_path / "p"), "--csv", str(tmp_path / "c"),
                  "--json", str(tmp_path / "m.json")))
     # Then the plot line lists exactly the files in the folder, frames in the names of the frame-dependent ones
-    (line,) = [ln for ln in r.stdout.splitlines() if "plots written to" in ln]
+    # (a line over 100 columns continues on lines indented four more)
+    (line,) = [ln for ln in r.stdout.replace("\n    ", " ").splitlines() if "plots written to" in ln]
     n, names = re.match(r"(\d+) plots written to .*?: (.*)$", line).groups()
     listed = names.split(", ")
     assert int(n) == len(listed) and sorted(listed) == sorted(p.name for p in (tmp_path / "p").iterdir())

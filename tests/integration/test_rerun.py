@@ -112,7 +112,12 @@ def _with_meta(c: TlogContents, key: str, value: str | None) -> TlogContents:
 
 
 def _row(rep: RerunReport, name: str) -> str:
-    return next(line for line in rep.format().splitlines() if line.strip().startswith(name + " "))
+    """The signal's row, with its "first difference" line when it has one."""
+    lines = rep.format().splitlines()
+    i = next(i for i, line in enumerate(lines) if line.strip().startswith(name + " "))
+    detail = i + 1 < len(lines) and lines[i + 1].startswith(" " * 21) and not lines[i + 1].strip().startswith("-")
+    more = lines[i + 1] if detail else ""
+    return f"{lines[i]} {more.strip()}"
 
 
 # ------------------------------------------------------------------------------------ same controller
@@ -182,7 +187,7 @@ def test_another_controller_reports_where_and_how_much_it_differs(flights: dict[
     text = rep.format()
     assert "controller bc instead of afxtdobc" in text and "RESULT: DIFFERENT" in text
     assert "DIFFERENT" in _row(rep, "setpoint.rotor") and f"t={rotor.first_diff_t:.3f}s" in _row(rep, "setpoint.rotor")
-    assert "NaN/number" in _row(rep, "d_hat_trans")
+    assert "2500 ticks NaN vs a number" in _row(rep, "d_hat_trans")
 
 
 def test_another_controller_on_the_rates_flight(flights: dict[str, TlogContents]) -> None:
@@ -190,7 +195,8 @@ def test_another_controller_on_the_rates_flight(flights: dict[str, TlogContents]
     assert not rep.identical
     thr = rep.signal("setpoint.thrust")
     assert not thr.identical and thr.max_abs > 0.01 and thr.ticks == rep.odometry_ticks
-    assert "setpoint.thrust" in rep.format().splitlines()[-1]
+    text = rep.format()
+    assert "setpoint.thrust" in text[text.index("RESULT: DIFFERENT"):]
 
 
 def test_another_profile_is_flagged(flights: dict[str, TlogContents]) -> None:

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -131,7 +132,8 @@ def test_the_cli_writes_the_folder_and_a_rerun_reproduces_it(tmp_path):
     summary = json.loads((tmp_path / "c" / "summary.json").read_text())
     assert [g["controller"] for g in summary["groups"]] == ["afxtdobc", "bc"]
     assert all(g["runs"] == 6 and g["failure_rate"] == 0.0 for g in summary["groups"])
-    assert "12 runs" in r.stdout and "| afxtdobc | recommended | 6 |" in r.stdout
+    assert "12 runs" in r.stdout and re.search(r"(?m)^afxtdobc +recommended +6 +0\.0 %", r.stdout), r.stdout
+    assert max(len(ln) for ln in r.stdout.splitlines()) <= 100
     # one page a browser opens from disk: the summary table, every figure embedded, the command
     page = (tmp_path / "c" / "index.html").read_text()
     pngs = sorted(p.name for p in (tmp_path / "c").glob("*.png"))

@@ -123,9 +123,11 @@ def test_stalled_offboard_then_stalled_sitl_drop_the_lost_time_and_the_hover_hol
     # and the SITL reported the stall as it happened and in its summary when stopped (a starved CPU
     # on a loaded machine may add stalls of its own, each more than 0.1 s)
     stop_process(sitl)
+    # (a line over 100 columns continues on lines indented four more)
     lags = [float(x) for x in re.findall(r"real-time loop ([\d.]+) s behind its clock \(stalled\)",
-                                         (tmp / "sitl.err").read_text())]
+                                         (tmp / "sitl.err").read_text().replace("\n    ", " "))]
     assert lags and max(lags) >= SITL_STALL_S - 0.5
-    summary = re.search(r"(\d+) stalls \(([\d.]+) s dropped, not replayed\)", (tmp / "sitl.out").read_text())
+    summary = re.search(r"(\d+) stalls \(([\d.]+) s dropped, not replayed\)",
+                        (tmp / "sitl.out").read_text().replace("\n    ", " "))
     assert summary and int(summary[1]) == len(lags)
     assert float(summary[2]) == pytest.approx(sum(lags), abs=0.01 * len(lags))
