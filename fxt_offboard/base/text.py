@@ -19,7 +19,7 @@ def fit_lines(text: str, width: int = COLUMNS) -> str:
             out.append(line)
             continue
         indent = " " * (len(line) - len(line.lstrip(" ")))
-        out.extend(textwrap.wrap(line, width=width, initial_indent="", subsequent_indent=indent + "    ",
+        out.extend(textwrap.wrap(line, width=width, subsequent_indent=indent + "    ",
                                  break_long_words=False, break_on_hyphens=False, drop_whitespace=True)
                    or [line])
     return "\n".join(out)

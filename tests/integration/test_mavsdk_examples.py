@@ -4,8 +4,8 @@ gRPC package, the connection URL and the gRPC port substituted. Those that end b
 status 0 and the vehicle having done what the example intends; an example that needs hardware the
 SITL lacks (calibration) must fail fast and cleanly instead of hanging.
 
-Each example starts its own mavsdk_server, on a free gRPC port instead of MAVSDK's default 50051
-(another mavsdk_server on the machine may hold that one, and the example would then fly that
+Each example starts its own mavsdk_server, on a free gRPC port instead of MAVSDK's default one
+(another mavsdk_server on the machine may hold the default, and the example would then fly that
 server's vehicle), and talks MAVLink on 127.0.0.1 only. Every run
 has a deadline, after which the example's whole process group (it and its mavsdk_server) is ended.
 """
