@@ -18,13 +18,13 @@ import json
 import logging
 import os
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import pyarrow as pa
 import pyarrow.parquet as pq
-from dask.distributed import Client, LocalCluster, as_completed
+from dask.distributed import Client, Future, LocalCluster, as_completed
 
 from fxt_offboard.analysis.batch import Run, fly_batch
 from fxt_offboard.base.config import ConfigError
@@ -184,6 +184,16 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Client]:
         yield client
 
 
+def gathered(futures: Sequence[Future]) -> list:
+    """The futures' results, in their order, once all have finished (a failed one raises).
+
+    Gathered by ``as_completed`` on the client's loop, so that a Ctrl-C lands in a plain wait,
+    never in ``Future.result``'s ``sync``: distributed 2026.11 runs that one's cancel callback
+    before it has a future and logs a NameError traceback."""
+    got = dict(as_completed(futures, with_results=True))
+    return [got[f] for f in futures]
+
+
 def run_campaign(camp: Campaign, out: Path, scheduler: str | None = None, workers: int | None = None,
                  resume: bool = False, progress: ProgressFn | None = None,
                  on_dashboard: Callable[[str], None] | None = None) -> CampaignResult:
@@ -211,9 +221,10 @@ def _fly_campaign(camp: Campaign, out: Path, scheduler: str | None, workers: int
             digest = camp.digest[:12]
             futures = {client.submit(fly_specs, camp, parts[i], pure=False, retries=3, key=f"batch-{i}-{digest}"): i
                        for i in todo}
-            for fut in as_completed(futures):
+            # (results gathered on the client's loop, as in :func:`gathered`)
+            for fut, rows in as_completed(futures, with_results=True):
                 i = futures[fut]
-                _write_atomic(_table(fut.result()), _batch_path(out, i))
+                _write_atomic(_table(rows), _batch_path(out, i))
                 n_done += len(parts[i])
                 if progress is not None:
                     progress(n_done, len(specs), time.perf_counter() - t0)

@@ -16,9 +16,9 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from dask.distributed import Client, Future, wait
+from dask.distributed import Client, Future
 
-from fxt_offboard.campaign.runner import fly_specs
+from fxt_offboard.campaign.runner import fly_specs, gathered
 from fxt_offboard.campaign.spec import Campaign, RunSpec, batches, expand
 
 __all__ = ["FAILURE_COST", "SAT_WEIGHT", "RMSE_AXES", "Objective", "run_cost", "run_failed", "objective",
@@ -102,8 +102,7 @@ def submit(client: Client, camp: Campaign, controller: str, profile: str,
 
 def score(futures: Sequence[Future]) -> tuple[Objective, list[dict]]:
     """The objective and the rows of submitted runs, when they have flown."""
-    wait(futures)
-    rows = [r for f in futures for r in f.result()]
+    rows = [r for batch in gathered(futures) for r in batch]
     return objective(rows), rows
 
 

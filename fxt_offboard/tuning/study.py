@@ -250,7 +250,7 @@ def run_study(cfg: TuneConfig, client: Client, study: optuna.Study | None = None
     base = load_profile(cfg.base_profile)
     study = open_study(cfg, base) if study is None else study
     n_flight = cfg.in_flight or (sum(client.nthreads().values()) + 1)
-    ac = as_completed()
+    ac = as_completed(with_results=True)  # (gathered on the client's loop: see runner.gathered)
     owner: dict[str, int] = {}  # future key -> trial number
     pending: dict[int, _Pending] = {}  # trial number -> its flights
     t0, flown = time.perf_counter(), 0
@@ -263,8 +263,8 @@ def run_study(cfg: TuneConfig, client: Client, study: optuna.Study | None = None
             while True:
                 while len(pending) < n_flight and _room(study, cfg):
                     launch()
-                for fut in ac:
-                    report = _collect(study, fut, owner, pending, hb)
+                for fut, rows in ac:
+                    report = _collect(study, fut, rows, owner, pending, hb)
                     if report is not None:
                         flown += 1
                         if progress is not None:
@@ -285,14 +285,14 @@ def run_study(cfg: TuneConfig, client: Client, study: optuna.Study | None = None
     return TuneResult(study, finished_trials(study), flown, time.perf_counter() - t0)
 
 
-def _collect(study: optuna.Study, fut: Any, owner: dict, pending: dict, hb: Heartbeat) -> TrialReport | None:
+def _collect(study: optuna.Study, fut: Any, rows: Any, owner: dict, pending: dict,
+             hb: Heartbeat) -> TrialReport | None:
     """One finished flight batch: its trial told once all its batches are in (or pruned at its
     first failed run); the trial's report, or None while it waits or when another process failed it
     as stale meanwhile (a failed trial leaves room for another in its place)."""
     p = pending.get(owner.pop(fut.key, -1))
     if p is None or fut.cancelled():
         return None
-    rows = fut.result()
     p.rows.extend(rows)
     p.left -= 1
     bad = any(run_failed(r) for r in rows)
