@@ -17,6 +17,15 @@ Caching: numba judges a cached core fresh by the file of its entry point only, a
 functions it inlines live in other files; an edited law would then keep running in its old
 compiled form. So the cores' cache entries carry one stamp for every source file that can be
 compiled into them (:data:`COMPILED_SOURCES`): any change there recompiles them.
+
+Reference counts: numba counts the references to every array a compiled function receives,
+slices or creates, with an atomic increment and decrement each, and it cannot drop the pairs at a
+call from one function to another. In the flight loop they were about a third of a tick
+(docs/results.md, "Speed"). A :func:`jitable` function that neither allocates an array nor returns
+a view only reads and writes arrays its callers own, so it is compiled without them (numba's
+``_nrt=False`` target option, which numba itself enforces: such a function that allocates or
+returns a view does not compile). Functions that allocate or return a view are declared
+``@jitable(allocates=True)`` and keep the counts.
 """
 
 from __future__ import annotations
@@ -100,20 +109,24 @@ class _Numba:
     """numba, imported and set up at the first load of a core (importing it costs ~0.5 s, which
     a command that only reads a mission file or a log should not pay)."""
 
-    _register: Callable[[Callable[..., Any]], object]  # numba's register_jitable, set up with njit
+    # numba's register_jitable, set up with njit: with reference counts, and without where it can
+    _register_counted: Callable[[Callable[..., Any]], object]
+    _register_uncounted: Callable[[Callable[..., Any]], object]
 
     def __init__(self) -> None:
         self.njit: Callable[..., Any] | None = None
         self.stamp = ""
-        self.pending: list[Callable[..., Any]] = []  # jitable functions not yet registered with numba
+        # jitable functions not yet registered with numba, and whether each allocates
+        self.pending: list[tuple[Callable[..., Any], bool]] = []
         self.cores: list[Compiled[Any, Any]] = []
+        self.uncounted = False  # whether numba can compile a function without reference counts
 
     def get(self) -> Callable[..., Any]:
         if self.njit is None:
             self._setup()
-        register = self._register
         while self.pending:
-            register(self.pending.pop())
+            func, allocates = self.pending.pop()
+            (self._register_counted if allocates else self._register_uncounted)(func)
         assert self.njit is not None  # set by _setup
         return self.njit
 
@@ -155,7 +168,19 @@ class _Numba:
                 """The user's cache folder, where the package's own folder is read-only."""
 
             caching.CacheImpl._locator_classes[0:0] = [UserProvided, InTree, UserWide]
-        self._register = register_jitable
+        from numba.core.cpu import CPUTargetOptions
+
+        # (explicit both ways: a callee inherits the option from its caller unless it sets its own)
+        self._register_counted = register_jitable(_nrt=True)
+        self.uncounted = hasattr(CPUTargetOptions, "_nrt")
+        if self.uncounted:
+            self._register_uncounted = register_jitable(_nrt=False)
+        else:
+            import numba
+
+            _LOG.warning("numba %s has no _nrt target option: every compiled function keeps its "
+                         "reference counts (slower, same results)", numba.__version__)
+            self._register_uncounted = self._register_counted
         self.njit = njit
 
 
@@ -190,9 +215,12 @@ class Compiled(Generic[P, R]):
                 njit = _NUMBA.get()
                 if self.prepare is not None:
                     self.prepare()  # the cores this one links, each under its own lock, before this one's
+                options = dict(self.options)
+                if not options.pop("allocates", True) and _NUMBA.uncounted:
+                    options["_nrt"] = False  # (see the module's docstring)
                 with self._locked():
-                    self._run = (njit(self.signature, **self.options) if self.signature
-                                 else njit(**self.options))(self.py_func)
+                    self._run = (njit(self.signature, **options) if self.signature
+                                 else njit(**options))(self.py_func)
         return self._run
 
     def lock_path(self) -> Path:
@@ -244,9 +272,11 @@ def compiled(func: Callable[P, R] | None = None, signature: str | None = None,
              prepare: Callable[[], object] | None = None,
              **options: Any) -> Compiled[P, R] | Callable[[Callable[P, R]], Compiled[P, R]]:
     """``@compiled`` / ``compiled(func, signature=...)``: a numba nopython core with the project's
-    options, compiled when first called (:class:`Compiled`). Give a ``signature`` to cores that a
-    real-time loop calls, and load them before the loop starts (:func:`load_all`). ``prepare`` runs
-    once before the core is compiled (see :func:`fxt_offboard.sim.engine.link_cores`)."""
+    options, compiled when first called (:class:`Compiled`); ``allocates=False`` for a core that
+    neither allocates nor returns a view (compiled without reference counts, as a :func:`jitable`).
+    Give a ``signature`` to cores that a real-time loop calls, and load them before the loop starts
+    (:func:`load_all`). ``prepare`` runs once before the core is compiled (see
+    :func:`fxt_offboard.sim.engine.link_cores`)."""
     if func is None:
         return lambda f: Compiled(f, signature, options, prepare)
     return Compiled(func, signature, options, prepare)
@@ -263,10 +293,19 @@ def load_all() -> int:
     return n
 
 
-def jitable(func: F) -> F:
-    """A plain Python function that the compiled cores may call (numba compiles it into them)."""
-    _NUMBA.pending.append(func)
-    return func
+@overload
+def jitable(func: F, *, allocates: bool = False) -> F: ...
+@overload
+def jitable(func: None = None, *, allocates: bool = False) -> Callable[[F], F]: ...
+def jitable(func: F | None = None, *, allocates: bool = False) -> F | Callable[[F], F]:
+    """``@jitable`` / ``@jitable(allocates=True)``: a plain Python function that the compiled cores
+    may call (numba compiles it into them). ``allocates``: it creates an array or returns a view of
+    one, and so keeps numba's reference counts (see the module's docstring)."""
+    def register(f: F) -> F:
+        _NUMBA.pending.append((f, allocates))
+        return f
+
+    return register if func is None else register(func)
 
 
 # ---------------------------------------------------------------- math that must round like CPython's

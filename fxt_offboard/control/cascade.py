@@ -94,12 +94,12 @@ def _stab(cp: F64, loop: int, axis: int, e: float, err: FloatBuf) -> float:
     return stabilize(int(cp[o]), cp[o + 1], cp[o + 2], cp[o + 3], cp[o + 4], cp[o + 5], cp[o + 6], e, err)
 
 
-@jitable
+@jitable(allocates=True)
 def _afx_gains(cp: F64, base: int) -> F64:
     return cp[base + 2:base + 2 + 3 * AFX_COLS].reshape((3, AFX_COLS))
 
 
-@jitable
+@jitable(allocates=True)
 def _eso_betas(cp: F64, base: int) -> F64:
     return cp[base + 2 + 3 * AFX_COLS:base + OBS_COLS].reshape((3, 3))
 
@@ -387,7 +387,7 @@ def _put_outputs(cp: F64, cs: F64, out: FloatBuf, rate_sp: V3, thrust_d: float, 
     out[OUT_TILT_LIMITED] = 1.0 if limited else 0.0
 
 
-@jitable
+@jitable(allocates=True)
 def _tick(cp: F64, cs: F64, inp: Floats, out: F64, err: FloatBuf) -> None:
     """One tick of docs/design.md §11 for valid inputs, stage by stage; the command and telemetry
     into ``out``. ``v3a``, ``v3b`` receive the filters' and observers' outputs."""
@@ -451,7 +451,7 @@ def _reject(cp: F64, cs: F64, out: FloatBuf) -> None:
     out[OUT_VALID] = 0.0
 
 
-@jitable
+@jitable(allocates=True)
 def cascade_step_impl(cp: F64, cs: F64, inp: Floats, out: F64) -> int:
     """One controller tick with the NaN policy of docs/design.md §16.
 

@@ -72,26 +72,25 @@ def disturbance_at(dist: F64, t: float, grid: float) -> tuple[float, float, floa
         if abs(kf - k) <= 1e-9:
             t = k * grid
     fx = fy = fz = mx = my = mz = 0.0
-    for i in range(dist.shape[0]):
-        r = dist[i]
-        kind = r[0]
+    for i in range(dist.shape[0]):  # (elements, not row views: a view costs two atomic refcounts)
+        kind = dist[i, 0]
         if kind == DIST_NONE:
             continue
         if kind == DIST_CONSTANT:
-            v0, v1, v2 = r[2], r[3], r[4]
+            v0, v1, v2 = dist[i, 2], dist[i, 3], dist[i, 4]
         elif kind == DIST_STEP:
-            if not (r[14] <= t < r[15]):
+            if not (dist[i, 14] <= t < dist[i, 15]):
                 continue
-            v0, v1, v2 = r[2], r[3], r[4]
+            v0, v1, v2 = dist[i, 2], dist[i, 3], dist[i, 4]
         else:
-            if t < r[14]:
+            if t < dist[i, 14]:
                 continue
-            tau = t if r[16] == 0.0 else t - r[14]
+            tau = t if dist[i, 16] == 0.0 else t - dist[i, 14]
             two_pi_tau = 2.0 * math.pi * tau
-            v0 = r[2] * math.sin(two_pi_tau * r[5] + r[8]) + r[11]
-            v1 = r[3] * math.sin(two_pi_tau * r[6] + r[9]) + r[12]
-            v2 = r[4] * math.sin(two_pi_tau * r[7] + r[10]) + r[13]
-        if r[1] == 0.0:
+            v0 = dist[i, 2] * math.sin(two_pi_tau * dist[i, 5] + dist[i, 8]) + dist[i, 11]
+            v1 = dist[i, 3] * math.sin(two_pi_tau * dist[i, 6] + dist[i, 9]) + dist[i, 12]
+            v2 = dist[i, 4] * math.sin(two_pi_tau * dist[i, 7] + dist[i, 10]) + dist[i, 13]
+        if dist[i, 1] == 0.0:
             fx += v0
             fy += v1
             fz += v2
@@ -194,7 +193,7 @@ def _normalize_quat(x: FloatBuf) -> None:
     x[9] *= n
 
 
-@jitable
+@jitable(allocates=True)
 def _advance_generic(pp: Floats, dist: F64, t: float, x: FloatBuf, cmd: Floats, h: float, n: int) -> None:
     """Plain RK4 on :func:`derivatives` (motor lag or drag: the velocity feeds back)."""
     grid = pp[PP_GRID]
@@ -240,7 +239,7 @@ def _stage(qw: float, qx: float, qy: float, qz: float, p: float, q: float, r: fl
     )
 
 
-@jitable
+@jitable(allocates=True)
 def advance_impl(pp: Floats, dist: F64, t: float, x: FloatBuf, u: Floats, h: float, n: int) -> bool:
     """``n`` RK4 steps of length ``h`` from ``t`` with the rotor command ``u`` held (zero-order hold),
     ``x`` updated in place; False (``x`` untouched) for a non-finite command.
@@ -314,7 +313,7 @@ def advance_impl(pp: Floats, dist: F64, t: float, x: FloatBuf, u: Floats, h: flo
 advance = compiled(advance_impl, signature=f"boolean({A1}, {A2}, float64, {A1}, {A1}, float64, int64)")
 
 
-@jitable
+@jitable(allocates=True)
 def truth_impl(pp: Floats, dist: F64, t: float, x: Floats, u: Floats, xd: FloatBuf, out: FloatBuf) -> bool:
     """The truth a lumped-disturbance observer is judged against, at ``t`` for the rotor command
     ``u``: the linear acceleration (inertial, m/s^2), the Euler-angle accelerations

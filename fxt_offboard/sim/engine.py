@@ -133,13 +133,14 @@ def _record_and_advance(pp, dist, x, t, h, sub, inp, out, row, scratch):
     return math.isfinite(s) and abs(x[2]) <= STOP_DIVERGED_Z
 
 
-@compiled(signature=f"void({A1}, int64, float64, {A1}, {A2}, {A2}, boolean, {A2}, int64, {A1})")
+@compiled(signature=f"void({A1}, int64, float64, {A1}, {A2}, {A2}, boolean, {A2}, int64, {A1})", allocates=False)
 def measure_tick(x, k, t, ref_t, ref_v, noise, noisy, hist, d, inp):
     """:func:`_measure`, compiled (for a controller stepped from Python, and linked into the loops)."""
     _measure(x, k, t, ref_t, ref_v, noise, noisy, hist, d, inp)
 
 
-@compiled(signature=f"boolean({A1}, {A2}, {A1}, float64, float64, int64, {A1}, {A1}, {A1}, {A1})", prepare=link_plant)
+@compiled(signature=f"boolean({A1}, {A2}, {A1}, float64, float64, int64, {A1}, {A1}, {A1}, {A1})", prepare=link_plant,
+          allocates=False)
 def record_tick(pp, dist, x, t, h, sub, inp, out, row, scratch):
     """:func:`_record_and_advance`, compiled (``scratch``: :data:`SCRATCH` floats)."""
     return _record_and_advance(pp, dist, x, t, h, sub, inp, out, row, scratch)
@@ -161,13 +162,20 @@ def link_cores() -> None:
     _measure_step, _cascade_step, _record_step = measure_tick.load(), C.cascade_step.load(), record_tick.load()
 
 
-@jitable
+@jitable(allocates=True)
 def fly(pp, dist, cp, cs, x, ref_t, ref_v, noise, noisy, hist, d, dt, h, sub, k0, k1, out, log):
     """Ticks ``k0 <= k < k1`` of one run, rows ``k - k0`` of ``log``; returns the number of ticks
     flown (fewer when the run diverged: the last row is the tick that found it)."""
     inp = np.empty(C.IN_SIZE)
     scratch = np.empty(SCRATCH)
     inp[C.IN_DT] = dt
+    return _fly_loop(pp, dist, cp, cs, x, ref_t, ref_v, noise, noisy, hist, d, dt, h, sub, k0, k1, out, log, inp,
+                     scratch)
+
+
+@jitable
+def _fly_loop(pp, dist, cp, cs, x, ref_t, ref_v, noise, noisy, hist, d, dt, h, sub, k0, k1, out, log, inp, scratch):
+    """:func:`fly`'s ticks, with its work arrays (no reference counts in the loop)."""
     for k in range(k0, k1):
         t = k * dt
         _measure_step(x, k, t, ref_t, ref_v, noise, noisy, hist, d, inp)
