@@ -170,11 +170,14 @@ class _Numba:
             caching.CacheImpl._locator_classes[0:0] = [UserProvided, InTree, UserWide]
         from numba.core.cpu import CPUTargetOptions
 
-        # (explicit both ways: a callee inherits the option from its caller unless it sets its own)
-        self._register_counted = register_jitable(_nrt=True)
+        # (explicit both ways: a callee inherits the option from its caller unless it sets its own;
+        # no wrappers: a jitable function is only ever called from compiled code, and compiling a
+        # Python and a C entry for each of them was about a tenth of a cold compile)
+        bare = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
+        self._register_counted = register_jitable(_nrt=True, **bare)
         self.uncounted = hasattr(CPUTargetOptions, "_nrt")
         if self.uncounted:
-            self._register_uncounted = register_jitable(_nrt=False)
+            self._register_uncounted = register_jitable(_nrt=False, **bare)
         else:
             import numba
 
