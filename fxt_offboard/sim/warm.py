@@ -7,7 +7,9 @@ the cores in different orders compile them side by side; the cross-process lock 
 LocalCluster's workers) from compiling a core twice. With a filled cache each process only loads.
 
 :func:`ready` compiles or loads the cores a command flies before it times anything, announcing
-a compile. ``python -m fxt_offboard.sim.warm`` fills the cache and waits; :func:`start` does it in the
+a compile and, for it, starting one helper process that compiles the plant's cores while the
+command's own process compiles the cascade (a first ``fxt simulate`` in about 11 s instead of
+20). ``python -m fxt_offboard.sim.warm`` fills the cache and waits; :func:`start` does it in the
 background (the test suite starts it first thing, so that the flights of its first tests load the
 cores instead of compiling them one by one).
 """
@@ -28,7 +30,7 @@ from fxt_offboard.plant import kernels as K
 from fxt_offboard.sim import engine as E
 from fxt_offboard.sim import parallel as P
 
-__all__ = ["CORES", "ORDERS", "load", "start", "ready", "COMPILE_NOTE"]
+__all__ = ["CORES", "ORDERS", "HELPER_CORES", "load", "start", "start_helper", "ready", "COMPILE_NOTE"]
 
 #: every compiled core by name
 CORES: dict[str, Compiled] = {
@@ -45,28 +47,58 @@ ORDERS: tuple[tuple[str, ...], ...] = (
 )
 
 
+#: what a helper of :func:`ready` compiles beside a first run, which starts with the cascade
+HELPER_CORES: tuple[str, ...] = ("advance", "derivatives", "truth", "measure", "record")
+
 #: loading the cores from numba's cache takes well under this; a load still going then is a compile
 ANNOUNCE_AFTER_S = 1.0
-COMPILE_NOTE = "compiling the flight cores, once (about 15 s; later runs load them in under a second) ..."
+COMPILE_NOTE = "compiling the flight cores, once (about 10 s; later runs load them in under a second) ..."
 
 
 def ready(cores: Iterable[Compiled[Any, Any]], announce: Callable[[str], object] | None = None,
-          after_s: float = ANNOUNCE_AFTER_S) -> float:
+          after_s: float = ANNOUNCE_AFTER_S, helper: bool = True) -> float:
     """Compile or load ``cores`` now, before any flight is timed (a run's wall time and real-time
     factor never include the compiler); ``announce(COMPILE_NOTE)`` once if that takes longer than
-    ``after_s``, as it does only when they are compiled. Returns the seconds it took."""
+    ``after_s``, as it does only when they are compiled. Returns the seconds it took.
+
+    A compile (a load still going after ``after_s``) also starts, with ``helper``, one background
+    process that compiles the plant's cores and the tick's halves (:data:`HELPER_CORES`) while this
+    one compiles the cascade; the cores' locks keep the two from compiling one twice, and it is
+    waited for before returning (it has nothing left to do by then)."""
     t0 = time.perf_counter()
-    timer = threading.Timer(after_s, announce, (COMPILE_NOTE,)) if announce is not None else None
-    if timer is not None:
-        timer.daemon = True
-        timer.start()
+    guard = threading.Lock()
+    state: dict[str, Any] = {"done": False, "helper": None}
+
+    def compiling() -> None:
+        if announce is not None:
+            announce(COMPILE_NOTE)
+        with guard:
+            if helper and not state["done"] and not jit_disabled():
+                state["helper"] = start_helper()
+
+    timer = threading.Timer(after_s, compiling)
+    timer.daemon = True
+    timer.start()
+    loaded = False
     try:
         for core in cores:
             core.load()
+        loaded = True
     finally:
-        if timer is not None:
-            timer.cancel()
+        timer.cancel()
+        with guard:
+            state["done"] = True
+        if state["helper"] is not None:
+            if not loaded:  # (interrupted: the helper stops too; a core it was compiling is not cached)
+                state["helper"].terminate()
+            state["helper"].wait()
     return time.perf_counter() - t0
+
+
+def start_helper() -> subprocess.Popen:
+    """A background process compiling (or loading) :data:`HELPER_CORES`."""
+    return subprocess.Popen([sys.executable, "-m", "fxt_offboard.sim.warm", "--cores", ",".join(HELPER_CORES)],
+                            stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 def load(names=tuple(CORES)) -> None:
@@ -89,7 +121,16 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m fxt_offboard.sim.warm", description=__doc__.splitlines()[0])
     ap.add_argument("--order", type=int, choices=range(len(ORDERS)), default=None,
                     help="take the cores in this one order, in this process (default: all orders, one process each)")
+    ap.add_argument("--cores", metavar="NAMES", default=None,
+                    help=f"these cores (comma list of {', '.join(CORES)}), in this order, in this process")
     args = ap.parse_args(argv)
+    if args.cores is not None:
+        names = [n for n in args.cores.split(",") if n]
+        unknown = [n for n in names if n not in CORES]
+        if unknown:
+            ap.error(f"unknown cores {unknown}; choose from {list(CORES)}")
+        load(names)
+        return 0
     if args.order is None:
         codes = [p.wait() for p in start(len(ORDERS))]
         return max(codes, default=0)

@@ -3,10 +3,15 @@ load from the cache not at all (:func:`fxt_offboard.sim.warm.ready`)."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import threading
 
+import pytest
+
+from fxt_offboard.sim import warm
 from fxt_offboard.sim.simulate import FLIGHT_CORES
-from fxt_offboard.sim.warm import COMPILE_NOTE, ready
+from fxt_offboard.sim.warm import COMPILE_NOTE, HELPER_CORES, ready
 
 
 class _Core:
@@ -30,12 +35,66 @@ def test_a_long_load_is_announced_once_and_a_quick_one_not():
         announced.set()
 
     slow = _Core(release=announced)  # (its load ends once the announcement has been made)
-    ready([slow, _Core()], announce, after_s=0.01)
+    ready([slow, _Core()], announce, after_s=0.01, helper=False)
     assert slow.loaded and said == [COMPILE_NOTE]
     said.clear()
     quick = _Core()
-    ready([quick], announce, after_s=60.0)
+    ready([quick], announce, after_s=60.0, helper=False)
     assert quick.loaded and said == []
+
+
+class _Helper:
+    """A stand-in for the helper process: records how it was ended."""
+
+    def __init__(self) -> None:
+        self.terminated = self.waited = False
+
+    def terminate(self) -> None:
+        self.terminated = True
+
+    def wait(self) -> int:
+        self.waited = True
+        return 0
+
+
+class _Interrupted(_Core):
+    def load(self) -> None:
+        super().load()
+        raise KeyboardInterrupt
+
+
+def test_a_compile_starts_one_helper_that_is_waited_for_and_stopped_on_an_interrupt(monkeypatch):
+    helpers: list[_Helper] = []
+    started = threading.Event()
+
+    def start() -> _Helper:
+        helpers.append(_Helper())
+        started.set()
+        return helpers[-1]
+
+    monkeypatch.setattr(warm, "jit_disabled", lambda: False)
+    monkeypatch.setattr(warm, "start_helper", start)
+    # Given a compile (a load still going after after_s) / Then one helper, waited for, not stopped
+    ready([_Core(release=started), _Core(release=started)], after_s=0.01)
+    assert len(helpers) == 1 and helpers[0].waited and not helpers[0].terminated
+    # and a quick load starts none
+    ready([_Core()], after_s=60.0)
+    assert len(helpers) == 1
+    # When the compile is interrupted / Then the helper is stopped too
+    started.clear()
+    with pytest.raises(KeyboardInterrupt):
+        ready([_Interrupted(release=started)], after_s=0.01)
+    assert len(helpers) == 2 and helpers[1].terminated and helpers[1].waited
+
+
+def test_the_helper_command_loads_named_cores_and_refuses_unknown_ones():
+    assert set(HELPER_CORES) <= set(warm.CORES)
+    ok = subprocess.run([sys.executable, "-m", "fxt_offboard.sim.warm", "--cores", "derivatives"],
+                        capture_output=True, text=True, timeout=600)
+    assert ok.returncode == 0, ok.stderr
+    bad = subprocess.run([sys.executable, "-m", "fxt_offboard.sim.warm", "--cores", "advance,nope"],
+                         capture_output=True, text=True, timeout=600)
+    assert bad.returncode == 2 and "nope" in bad.stderr and "Traceback" not in bad.stderr
 
 
 def test_the_note_fits_a_line_and_the_flight_cores_load():
