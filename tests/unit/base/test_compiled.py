@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from fxt_offboard.base.compiled import COMPILED_SOURCES, compiled, hypot, source_stamp
+from fxt_offboard.base.compiled import COMPILED_SOURCES, compiled, hypot, jitable, source_stamp
 
 # compiled as the cores are (which registers the jitable hypot with numba first), not cached
 _hypot_c = compiled(lambda a, b: hypot(a, b), signature="float64(float64, float64)", cache=False)
@@ -127,3 +127,54 @@ def test_a_numba_without_those_internals_is_named():
     for name in ("UserProvidedCacheLocator", "UserWideCacheLocator", "InTreeCacheLocator.from_function",
                  "CacheImpl._locator_classes"):
         assert name in missing
+
+
+# -------------------------------------------------- functions compiled without reference counts
+@jitable
+def _new_array_undeclared(n):  # allocates, but is not declared to
+    return np.zeros(n)[0]
+
+
+@jitable
+def _view_undeclared(a):  # returns a view, but is not declared to
+    return a[1:]
+
+
+@jitable(allocates=True)
+def _new_array_declared(n):
+    return np.zeros(n)[0] + 1.0
+
+
+@jitable
+def _sum_uncounted(a):  # reads an array its caller owns: no reference counts needed
+    s = 0.0
+    for v in a:
+        s += v
+    return s
+
+
+def test_numba_still_has_the_target_option_for_functions_without_reference_counts():
+    from numba.core.cpu import CPUTargetOptions
+
+    assert hasattr(CPUTargetOptions, "_nrt"), "numba dropped _nrt: fxt_offboard/base/compiled.py needs a new way"
+
+
+def test_a_function_that_allocates_or_returns_a_view_undeclared_does_not_compile():
+    # Given jitable functions that allocate or return a view without saying so
+    bad_new = compiled(lambda n: _new_array_undeclared(n), signature="float64(int64)", cache=False)
+    bad_view = compiled(lambda a: _view_undeclared(a).sum(), signature="float64(float64[::1])", cache=False)
+    # When compiled / Then numba refuses both (a view or an allocation would outlive its counts;
+    # numba's allocation itself returns a new array, which is what it names)
+    from numba.core.errors import NumbaError
+
+    with pytest.raises(NumbaError, match="Only accept returning of array passed into the function"):
+        bad_new.load()
+    with pytest.raises(NumbaError, match="Only accept returning of array passed into the function"):
+        bad_view.load()
+
+
+def test_declared_allocations_and_uncounted_reads_compile_and_agree_with_python():
+    core = compiled(lambda a, n: _sum_uncounted(a) + _new_array_declared(n), signature="float64(float64[::1], int64)",
+                    cache=False)
+    a = np.arange(5.0)
+    assert core(a, 3) == _sum_uncounted(a) + _new_array_declared(3) == 11.0
