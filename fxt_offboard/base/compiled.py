@@ -21,11 +21,14 @@ compiled into them (:data:`COMPILED_SOURCES`): any change there recompiles them.
 Reference counts: numba counts the references to every array a compiled function receives,
 slices or creates, with an atomic increment and decrement each, and it cannot drop the pairs at a
 call from one function to another. In the flight loop they were about a third of a tick
-(docs/results.md, "Speed"). A :func:`jitable` function that neither allocates an array nor returns
-a view only reads and writes arrays its callers own, so it is compiled without them (numba's
-``_nrt=False`` target option, which numba itself enforces: such a function that allocates or
-returns a view does not compile). Functions that allocate or return a view are declared
-``@jitable(allocates=True)`` and keep the counts.
+(docs/design.md §17). A :func:`jitable` function that neither allocates an array nor returns a
+view only reads and writes arrays its callers own, so it is compiled without them (the
+``_nrt=False`` option, as numba's ``register_jitable`` documents it); numba refuses to compile
+such a function that allocates or returns a view. Functions that allocate are declared
+``@jitable(allocates=True)`` and keep the counts; a function that returns a view of an argument
+is declared ``@jitable(inline=True)`` and compiled into its callers' bodies. No counted function
+may return an array to one without counts: the count it hands over would never be given back,
+and the array would never be freed (tests/unit/sim/test_reference_counts.py checks the cores).
 """
 
 from __future__ import annotations
@@ -109,15 +112,17 @@ class _Numba:
     """numba, imported and set up at the first load of a core (importing it costs ~0.5 s, which
     a command that only reads a mission file or a log should not pay)."""
 
-    # numba's register_jitable, set up with njit: with reference counts, and without where it can
+    # numba's register_jitable, set up with njit: with reference counts, without where it can,
+    # and inlined into the caller
     _register_counted: Callable[[Callable[..., Any]], object]
     _register_uncounted: Callable[[Callable[..., Any]], object]
+    _register_inline: Callable[[Callable[..., Any]], object]
 
     def __init__(self) -> None:
         self.njit: Callable[..., Any] | None = None
         self.stamp = ""
-        # jitable functions not yet registered with numba, and whether each allocates
-        self.pending: list[tuple[Callable[..., Any], bool]] = []
+        # jitable functions not yet registered with numba: (function, allocates, inline)
+        self.pending: list[tuple[Callable[..., Any], bool, bool]] = []
         self.cores: list[Compiled[Any, Any]] = []
         self.uncounted = False  # whether numba can compile a function without reference counts
 
@@ -125,8 +130,11 @@ class _Numba:
         if self.njit is None:
             self._setup()
         while self.pending:
-            func, allocates = self.pending.pop()
-            (self._register_counted if allocates else self._register_uncounted)(func)
+            func, allocates, inline = self.pending.pop()
+            if inline:
+                self._register_inline(func)
+            else:
+                (self._register_counted if allocates else self._register_uncounted)(func)
         assert self.njit is not None  # set by _setup
         return self.njit
 
@@ -175,6 +183,8 @@ class _Numba:
         # Python and a C entry for each of them was about a tenth of a cold compile)
         bare = {"no_cpython_wrapper": True, "no_cfunc_wrapper": True}
         self._register_counted = register_jitable(_nrt=True, **bare)
+        # (a fresh decorator each time: numba's pops its "inline" option at its first use)
+        self._register_inline = lambda f: register_jitable(inline="always", _nrt=True, **bare)(f)
         self.uncounted = hasattr(CPUTargetOptions, "_nrt")
         if self.uncounted:
             self._register_uncounted = register_jitable(_nrt=False, **bare)
@@ -297,15 +307,19 @@ def load_all() -> int:
 
 
 @overload
-def jitable(func: F, *, allocates: bool = False) -> F: ...
+def jitable(func: F, *, allocates: bool = False, inline: bool = False) -> F: ...
 @overload
-def jitable(func: None = None, *, allocates: bool = False) -> Callable[[F], F]: ...
-def jitable(func: F | None = None, *, allocates: bool = False) -> F | Callable[[F], F]:
-    """``@jitable`` / ``@jitable(allocates=True)``: a plain Python function that the compiled cores
-    may call (numba compiles it into them). ``allocates``: it creates an array or returns a view of
-    one, and so keeps numba's reference counts (see the module's docstring)."""
+def jitable(func: None = None, *, allocates: bool = False, inline: bool = False) -> Callable[[F], F]: ...
+def jitable(func: F | None = None, *, allocates: bool = False,
+            inline: bool = False) -> F | Callable[[F], F]:
+    """``@jitable`` / ``@jitable(allocates=True)`` / ``@jitable(inline=True)``: a plain Python
+    function that the compiled cores may call (numba compiles it into them). ``allocates``: it
+    creates an array, and so keeps numba's reference counts (see the module's docstring).
+    ``inline``: numba inlines it into each caller, as a function that returns a view of an
+    argument must be (a view returned across a call to a function without counts would keep its
+    array alive forever)."""
     def register(f: F) -> F:
-        _NUMBA.pending.append((f, allocates))
+        _NUMBA.pending.append((f, allocates, inline))
         return f
 
     return register if func is None else register(func)

@@ -94,12 +94,12 @@ def _stab(cp: F64, loop: int, axis: int, e: float, err: FloatBuf) -> float:
     return stabilize(int(cp[o]), cp[o + 1], cp[o + 2], cp[o + 3], cp[o + 4], cp[o + 5], cp[o + 6], e, err)
 
 
-@jitable(allocates=True)
+@jitable(inline=True)  # (returns a view: see fxt_offboard.base.compiled)
 def _afx_gains(cp: F64, base: int) -> F64:
     return cp[base + 2:base + 2 + 3 * AFX_COLS].reshape((3, AFX_COLS))
 
 
-@jitable(allocates=True)
+@jitable(inline=True)
 def _eso_betas(cp: F64, base: int) -> F64:
     return cp[base + 2 + 3 * AFX_COLS:base + OBS_COLS].reshape((3, 3))
 
