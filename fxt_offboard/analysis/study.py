@@ -24,7 +24,6 @@ from dataclasses import replace
 from pathlib import Path
 
 from fxt_offboard.analysis.compare import write_report
-from fxt_offboard.analysis.flight_from_tlog import flight_from_tlog
 from fxt_offboard.analysis.metrics import compute_metrics
 from fxt_offboard.analysis.results import Results, run_block
 from fxt_offboard.control.controllers import CONTROLLERS
@@ -122,6 +121,9 @@ def score_tlog(tlog: str | os.PathLike[str], mission: Mission, name: str | None 
     Raises:
         ValueError: the tlog holds no flight record (no metadata, no flight ticks).
     """
+    # (imported here: the MAVLink layer it reads with costs a simulate-only process about 0.05 s)
+    from fxt_offboard.analysis.flight_from_tlog import flight_from_tlog
+
     flog = flight_from_tlog(tlog)
     m = compute_metrics(flog, mission.metrics)
     if wall_time is not None:
