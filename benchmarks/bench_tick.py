@@ -10,8 +10,9 @@ and each built-in controller, microseconds per tick of:
 * the log row and the plant (:func:`fxt_offboard.sim.engine.record_tick`), and the four RK4 steps
   alone (:data:`fxt_offboard.plant.kernels.advance`);
 
-then the milliseconds a run of a campaign batch takes in one process (``fly_specs``: the loop,
-the log's columns, the metrics, the row), with the ratio of this code to the baseline. The two
+then the milliseconds a run of a batch takes in one process on one thread (``fly_batch``: the
+loop, the log's columns, the metrics), each as baseline -> this code and their ratio (this code's
+time over the baseline's: 0.5x is twice as fast). The two
 trees run alternately, ``--rounds`` times, each in a fresh process (the baseline from a temporary
 git worktree with its own numba cache); the best of each is printed beside the load average.
 """
@@ -86,8 +87,9 @@ def best_us(f, reps=5):
 
 def whole():
     ctrl.reset()
-    E.fly_ticks(fa.pp, fa.dist, ctrl.cp, ctrl.cs, fa.x0.copy(), fa.ref_t, fa.ref_v, fa.noise, fa.noisy,
-                fa.history(), fa.delay, fa.dt, fa.h, fa.sub, 0, n, ctrl.output, rows)
+    flown = E.fly_ticks(fa.pp, fa.dist, ctrl.cp, ctrl.cs, fa.x0.copy(), fa.ref_t, fa.ref_v, fa.noise, fa.noisy,
+                        fa.history(), fa.delay, fa.dt, fa.h, fa.sub, 0, n, ctrl.output, rows)
+    assert flown == n, f"the run stopped at tick {flown} of {n}"
 
 
 inp = np.empty(C.IN_SIZE)
@@ -129,11 +131,13 @@ def baseline_tree(rev: str) -> Iterator[Path]:
 
 
 def probe(tree: Path, controller: str) -> list[float]:
-    env = {**os.environ, "PYTHONPATH": str(tree), "NUMBA_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}  # (each tree its own cache)
+    env.update(PYTHONPATH=str(tree), NUMBA_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
     p = subprocess.run([sys.executable, "-c", _PROBE, controller], cwd=tree, env=env, capture_output=True,
                        text=True, check=False)
     if p.returncode != 0:
-        raise SystemExit(f"bench_tick: the probe failed in {tree}: {p.stderr.strip()[-400:]}")
+        last = (p.stderr.strip().splitlines() or ["(no output)"])[-1][:60]
+        raise SystemExit(f"bench_tick: the probe failed in {tree.name}: {last}")
     return [float(v) for v in p.stdout.split()[-len(FIELDS):]]
 
 
@@ -145,7 +149,7 @@ def main() -> int:
     ap.add_argument("--controllers", default=",".join(CONTROLLERS), help="comma list (default: all four)")
     args = ap.parse_args()
     print(f"compiled tick, this code against {args.baseline_rev}; load {os.getloadavg()[0]:.2f} at the start")
-    print(f"{'':9s}" + "".join(f"{h:>17s}" for h in ("loop us", "cascade us", "log+plant us", "4 RK4 us",
+    print(f"{'':8s}" + "".join(f"{h:>18s}" for h in ("loop us", "cascade us", "log+plant us", "4 RK4 us",
                                                     "batch ms/run")))
     with baseline_tree(args.baseline_rev) as old:
         for c in args.controllers.split(","):
@@ -154,9 +158,10 @@ def main() -> int:
             for _ in range(args.rounds):
                 old_b = [min(a, b) for a, b in zip(old_b, probe(old, c))]
                 new_b = [min(a, b) for a, b in zip(new_b, probe(ROOT, c))]
-            cells = "".join(f" {o:5.1f}>{n:5.1f} {n / o:4.2f}x" for o, n in zip(old_b, new_b))
-            print(f"{c:9s}{cells}")
-    print(f"(baseline > this code, ratio; load {os.getloadavg()[0]:.2f} at the end)")
+            cells = "".join(f" {o:5.1f}->{n:5.1f} {n / o:4.2f}" for o, n in zip(old_b, new_b))
+            print(f"{c:8s}{cells}")
+    print(f"(baseline -> this code, this code's time over the baseline's; load {os.getloadavg()[0]:.2f} "
+          "at the end)")
     return 0
 
 

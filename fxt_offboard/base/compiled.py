@@ -21,14 +21,16 @@ compiled into them (:data:`COMPILED_SOURCES`): any change there recompiles them.
 Reference counts: numba counts the references to every array a compiled function receives,
 slices or creates, with an atomic increment and decrement each, and it cannot drop the pairs at a
 call from one function to another. In the flight loop they were about a third of a tick
-(docs/design.md §17). A :func:`jitable` function that neither allocates an array nor returns a
-view only reads and writes arrays its callers own, so it is compiled without them (the
-``_nrt=False`` option, as numba's ``register_jitable`` documents it); numba refuses to compile
-such a function that allocates or returns a view. Functions that allocate are declared
-``@jitable(allocates=True)`` and keep the counts; a function that returns a view of an argument
-is declared ``@jitable(inline=True)`` and compiled into its callers' bodies. No counted function
-may return an array to one without counts: the count it hands over would never be given back,
-and the array would never be freed (tests/unit/sim/test_reference_counts.py checks the cores).
+(docs/design.md §17). A :func:`jitable` function that neither allocates an array nor returns one
+only reads and writes arrays its callers own, so it is compiled without them (the ``_nrt=False``
+option, as numba's ``register_jitable`` documents it). numba refuses such a function that
+allocates or returns an array it did not receive; it does not check the rest, which these rules
+keep: functions that allocate are declared ``@jitable(allocates=True)`` and keep the counts; a
+function that returns a view of an argument is declared ``@jitable(inline=True)`` and compiled
+into its callers' bodies; no function without counts returns an argument or a tuple holding an
+array, nor receives an array from a counted function (the count handed over would never be given
+back, and the array never freed). tests/unit/sim/test_reference_counts.py checks the cores:
+reference counts after many calls, and nothing numba allocated left after flights.
 """
 
 from __future__ import annotations
@@ -48,8 +50,8 @@ try:
 except ImportError:  # not on Windows: cores are then compiled without the cross-process lock
     fcntl = None  # type: ignore[assignment]  # the module's stand-in where there is none
 
-__all__ = ["compiled", "jitable", "Compiled", "load_all", "jit_disabled", "hypot", "COMPILED_SOURCES",
-           "source_stamp", "cache_internals_missing", "A1", "A2", "A3"]
+__all__ = ["compiled", "jitable", "Compiled", "load_all", "jit_disabled", "locks_available", "hypot",
+           "COMPILED_SOURCES", "source_stamp", "cache_internals_missing", "A1", "A2", "A3"]
 
 # array types of the compiled entry points (C-contiguous float64)
 A1 = "float64[::1]"
@@ -78,6 +80,11 @@ def source_stamp(folders: Iterable[str | os.PathLike[str]] = COMPILED_SOURCES) -
             h.update(str(f.relative_to(_ROOT) if f.is_relative_to(_ROOT) else f.name).encode())
             h.update(f.read_bytes())
     return h.hexdigest()
+
+
+def locks_available() -> bool:
+    """Whether cores are compiled under cross-process locks (not on Windows)."""
+    return fcntl is not None
 
 
 def jit_disabled() -> bool:

@@ -18,9 +18,11 @@ import json
 import logging
 import os
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from concurrent.futures import CancelledError
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -184,13 +186,21 @@ def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Client]:
         yield client
 
 
-def gathered(futures: Sequence[Future]) -> list:
-    """The futures' results, in their order, once all have finished (a failed one raises).
+def finished(futures: Iterable[Future]) -> Iterator[tuple[Future, Any]]:
+    """``(future, result)`` as each finishes; a failed or cancelled one raises.
 
     Gathered by ``as_completed`` on the client's loop, so that a Ctrl-C lands in a plain wait,
     never in ``Future.result``'s ``sync``: distributed 2026.11 runs that one's cancel callback
     before it has a future and logs a NameError traceback."""
-    got = dict(as_completed(futures, with_results=True))
+    for fut, result in as_completed(futures, with_results=True):
+        if fut.cancelled():  # (as_completed hands a cancelled future's error over as its result)
+            raise result if isinstance(result, BaseException) else CancelledError(fut.key)
+        yield fut, result
+
+
+def gathered(futures: Sequence[Future]) -> list:
+    """The futures' results, in their order, once all have finished (see :func:`finished`)."""
+    got = dict(finished(futures))
     return [got[f] for f in futures]
 
 
@@ -221,8 +231,7 @@ def _fly_campaign(camp: Campaign, out: Path, scheduler: str | None, workers: int
             digest = camp.digest[:12]
             futures = {client.submit(fly_specs, camp, parts[i], pure=False, retries=3, key=f"batch-{i}-{digest}"): i
                        for i in todo}
-            # (results gathered on the client's loop, as in :func:`gathered`)
-            for fut, rows in as_completed(futures, with_results=True):
+            for fut, rows in finished(futures):
                 i = futures[fut]
                 _write_atomic(_table(rows), _batch_path(out, i))
                 n_done += len(parts[i])

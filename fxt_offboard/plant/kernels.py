@@ -72,7 +72,7 @@ def disturbance_at(dist: F64, t: float, grid: float) -> tuple[float, float, floa
         if abs(kf - k) <= 1e-9:
             t = k * grid
     fx = fy = fz = mx = my = mz = 0.0
-    for i in range(dist.shape[0]):  # (elements, not row views: a view costs two atomic refcounts)
+    for i in range(dist.shape[0]):
         kind = dist[i, 0]
         if kind == DIST_NONE:
             continue

@@ -250,7 +250,9 @@ def run_study(cfg: TuneConfig, client: Client, study: optuna.Study | None = None
     base = load_profile(cfg.base_profile)
     study = open_study(cfg, base) if study is None else study
     n_flight = cfg.in_flight or (sum(client.nthreads().values()) + 1)
-    ac = as_completed(with_results=True)  # (gathered on the client's loop: see runner.gathered)
+    # (results gathered on the client's loop, see runner.finished; errors handed to _collect, which
+    # ignores those of a trial already pruned)
+    ac = as_completed(with_results=True, raise_errors=False)
     owner: dict[str, int] = {}  # future key -> trial number
     pending: dict[int, _Pending] = {}  # trial number -> its flights
     t0, flown = time.perf_counter(), 0
@@ -277,9 +279,10 @@ def run_study(cfg: TuneConfig, client: Client, study: optuna.Study | None = None
                     break
                 time.sleep(HEARTBEAT_INTERVAL_S)  # others' running trials hold the rest of the budget
         finally:
+            left = [f for p in pending.values() for f in p.futures]
+            if left:
+                client.cancel(left)  # (one call: each Future.cancel waits on the client's loop)
             for p in pending.values():
-                for f in p.futures:
-                    f.cancel()
                 study.tell(p.trial, state=TrialState.FAIL, skip_if_finished=True)
         fail_stale(study)  # a killed process's trials, once the grace period has passed
     return TuneResult(study, finished_trials(study), flown, time.perf_counter() - t0)
@@ -293,6 +296,9 @@ def _collect(study: optuna.Study, fut: Any, rows: Any, owner: dict, pending: dic
     p = pending.get(owner.pop(fut.key, -1))
     if p is None or fut.cancelled():
         return None
+    if fut.status == "error":  # (as_completed hands the error over as (type, exception, traceback))
+        _, exc, tb = rows
+        raise exc.with_traceback(tb)
     p.rows.extend(rows)
     p.left -= 1
     bad = any(run_failed(r) for r in rows)

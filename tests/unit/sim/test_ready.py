@@ -63,7 +63,7 @@ class _Interrupted(_Core):
         raise KeyboardInterrupt
 
 
-def test_a_compile_starts_one_helper_that_is_waited_for_and_stopped_on_an_interrupt(monkeypatch):
+def test_a_loop_s_compile_starts_one_helper_stopped_once_the_cores_are_in(monkeypatch):
     helpers: list[_Helper] = []
     started = threading.Event()
 
@@ -72,18 +72,33 @@ def test_a_compile_starts_one_helper_that_is_waited_for_and_stopped_on_an_interr
         started.set()
         return helpers[-1]
 
+    loop = _Core(release=started)
     monkeypatch.setattr(warm, "jit_disabled", lambda: False)
     monkeypatch.setattr(warm, "start_helper", start)
-    # Given a compile (a load still going after after_s) / Then one helper, waited for, not stopped
-    ready([_Core(release=started), _Core(release=started)], after_s=0.01)
-    assert len(helpers) == 1 and helpers[0].waited and not helpers[0].terminated
-    # and a quick load starts none
-    ready([_Core()], after_s=60.0)
+    monkeypatch.setattr(warm, "LINKING", (loop,))
+    # Given a compile (a load still going after after_s) of a loop that links the cascade and the
+    # plant / Then one helper, stopped and waited for once this process has its cores
+    ready([_Core(release=started), loop], after_s=0.01)
+    assert len(helpers) == 1 and helpers[0].terminated and helpers[0].waited
+    # and a quick load starts none, nor the compile of a core that is not such a loop
+    ready([loop], after_s=60.0)
+    started.clear()
+    other = _Core(release=None)
+    ready([other, _Core(release=None)], after_s=0.0)
     assert len(helpers) == 1
-    # When the compile is interrupted / Then the helper is stopped too
+    # nor one without cross-process locks (the two would compile the same cores)
+    monkeypatch.setattr(warm, "locks_available", lambda: False)
+    announced = threading.Event()
+    unlocked = _Core(release=announced)  # (its load ends once the compile has been announced)
+    monkeypatch.setattr(warm, "LINKING", (unlocked,))
+    ready([unlocked], lambda text: announced.set(), after_s=0.01)
+    assert len(helpers) == 1
+    monkeypatch.setattr(warm, "locks_available", lambda: True)
+    monkeypatch.setattr(warm, "LINKING", (loop,))
+    # When a loop's compile is interrupted / Then the helper is stopped too
     started.clear()
     with pytest.raises(KeyboardInterrupt):
-        ready([_Interrupted(release=started)], after_s=0.01)
+        ready([_Interrupted(release=started), loop], after_s=0.01)
     assert len(helpers) == 2 and helpers[1].terminated and helpers[1].waited
 
 
@@ -92,9 +107,11 @@ def test_the_helper_command_loads_named_cores_and_refuses_unknown_ones():
     ok = subprocess.run([sys.executable, "-m", "fxt_offboard.sim.warm", "--cores", "derivatives"],
                         capture_output=True, text=True, timeout=600)
     assert ok.returncode == 0, ok.stderr
-    bad = subprocess.run([sys.executable, "-m", "fxt_offboard.sim.warm", "--cores", "advance,nope"],
-                         capture_output=True, text=True, timeout=600)
-    assert bad.returncode == 2 and "nope" in bad.stderr and "Traceback" not in bad.stderr
+    for arg in ("advance,nope", ""):
+        bad = subprocess.run([sys.executable, "-m", "fxt_offboard.sim.warm", "--cores", arg],
+                             capture_output=True, text=True, timeout=600)
+        assert bad.returncode == 2 and "--cores" in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
+        assert all(len(line) <= 100 for line in bad.stderr.splitlines()), bad.stderr
 
 
 def test_the_note_fits_a_line_and_the_flight_cores_load():

@@ -23,8 +23,6 @@ def _counts(*arrays: np.ndarray) -> list[int]:
     return [sys.getrefcount(a) for a in arrays]
 
 
-
-
 @pytest.mark.parametrize("controller, profile", [("afxtdobc", "recommended"), ("esobc", "recommended"),
                                                  ("ftbc", "recommended"), ("bc", "recommended"),
                                                  ("afxtdobc", "saturation_aware"), ("afxtdobc", "paper")])
@@ -70,19 +68,27 @@ def test_the_plant_cores_leave_every_count_as_it_was():
     assert _counts(*arrays) == before
 
 
-# a flight in a process of its own with numba's allocation counters on (NUMBA_NRT_STATS=1):
-# prints how many of numba's allocations were not freed
+# flights in a process of their own with numba's allocation counters on (NUMBA_NRT_STATS=1): each
+# controller in process, compiled and stepped from Python, and a parallel batch (fly_group) on two
+# threads; prints how many of numba's allocations were not freed
 _FLY_COUNTED = """
 from numba.core.runtime import rtsys
+from fxt_offboard.analysis.batch import Run, fly_batch
 from fxt_offboard.control.gains import load_profile
 from fxt_offboard.mission import load_mission
 from fxt_offboard.sim.simulate import simulate
 m = load_mission("step_z")
-for c in ("afxtdobc", "esobc", "bc"):
-    simulate(m, c, load_profile("recommended"))  # (the cores loaded)
+p = load_profile("recommended")
+runs = [Run(m, c, p).varied({"mission.scenario.mass_scale": s}) for c in ("afxtdobc", "esobc", "ftbc", "bc")
+        for s in (0.95, 1.05)]
+def fly():
+    for c in ("afxtdobc", "esobc", "ftbc", "bc"):
+        simulate(m, c, p)
+        simulate(m, c, p, engine="stepwise")
+    fly_batch(runs, n_threads=2)
+fly()  # (the cores loaded)
 s0 = rtsys.get_allocation_stats()
-for c in ("afxtdobc", "esobc", "ftbc", "bc"):
-    simulate(m, c, load_profile("recommended"))
+fly()
 s1 = rtsys.get_allocation_stats()
 print((s1.alloc - s0.alloc) - (s1.free - s0.free), (s1.mi_alloc - s0.mi_alloc) - (s1.mi_free - s0.mi_free))
 """
