@@ -171,19 +171,56 @@ def _batch_path(out: Path, i: int) -> Path:
     return out / BATCH_DIR / f"batch-{i:06d}.parquet"
 
 
+#: the loggers of dask and its event loop, whose shutdown noise an interrupted run would print
+TEARDOWN_LOGGERS = ("distributed", "tornado", "asyncio")
+
+
+@contextlib.contextmanager
+def _quiet_teardown() -> Iterator[Callable[[], None]]:
+    """Yields ``silence``: it disables :data:`TEARDOWN_LOGGERS` (and their children) until the
+    block ends. An interrupted run calls it before its cluster closes: a result still being
+    fetched, or a scheduler that loses a key it was asked for, then logs errors and tracebacks that
+    say nothing to the user, who has been told the run was interrupted."""
+    silenced: list[logging.Logger] = []
+
+    def silence() -> None:
+        names = [*TEARDOWN_LOGGERS, *logging.root.manager.loggerDict]
+        for name in names:
+            logger = logging.getLogger(name)
+            if name.split(".")[0] in TEARDOWN_LOGGERS and not logger.disabled:
+                logger.disabled = True
+                silenced.append(logger)
+
+    try:
+        yield silence
+    finally:
+        for logger in silenced:
+            logger.disabled = False
+
+
 @contextlib.contextmanager
 def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Client]:
     """A client of the cluster at ``scheduler``, or of an embedded LocalCluster of ``workers``
-    single-threaded worker processes (default: one per core)."""
-    if scheduler:
-        with Client(scheduler, timeout="20s") as client:
-            yield client
-        return
-    n = workers or os.cpu_count() or 1
-    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                      silence_logs=logging.ERROR, preload=[worker_setup.__name__]) as cluster, \
-            Client(cluster) as client:
-        yield client
+    single-threaded worker processes (default: one per core). Interrupted (Ctrl-C), it closes
+    without dask's own shutdown logs (:func:`_quiet_teardown`)."""
+    with _quiet_teardown() as silence:
+        if scheduler:
+            with Client(scheduler, timeout="20s") as client:
+                try:
+                    yield client
+                except KeyboardInterrupt:
+                    silence()
+                    raise
+            return
+        n = workers or os.cpu_count() or 1
+        with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                          silence_logs=logging.ERROR, preload=[worker_setup.__name__]) as cluster, \
+                Client(cluster) as client:
+            try:
+                yield client
+            except KeyboardInterrupt:
+                silence()
+                raise
 
 
 def finished(futures: Iterable[Future]) -> Iterator[tuple[Future, Any]]:

@@ -49,3 +49,17 @@ def test_a_cancelled_batch_raises_instead_of_standing_for_its_rows(client):
         assert "Cancelled" in type(err.value).__name__
     finally:
         _RELEASE.set()
+
+
+def test_an_interrupted_client_silences_dask_s_loggers_until_it_has_closed():
+    import logging
+
+    from fxt_offboard.campaign.runner import _quiet_teardown
+
+    dask_child, ours = logging.getLogger("distributed.scheduler"), logging.getLogger("fxt_offboard.campaign")
+    with _quiet_teardown() as silence:
+        assert not dask_child.disabled
+        silence()
+        assert dask_child.disabled and logging.getLogger("tornado.application").disabled
+        assert not ours.disabled
+    assert not dask_child.disabled and not logging.getLogger("tornado.application").disabled
