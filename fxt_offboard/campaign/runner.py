@@ -199,28 +199,29 @@ def _quiet_teardown() -> Iterator[Callable[[], None]]:
 
 
 @contextlib.contextmanager
+def _client(scheduler: str | None, workers: int | None) -> Iterator[Client]:
+    if scheduler:
+        with Client(scheduler, timeout="20s") as client:
+            yield client
+        return
+    n = workers or os.cpu_count() or 1
+    with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                      silence_logs=logging.ERROR, preload=[worker_setup.__name__]) as cluster, \
+            Client(cluster) as client:
+        yield client
+
+
+@contextlib.contextmanager
 def dask_client(scheduler: str | None, workers: int | None) -> Iterator[Client]:
     """A client of the cluster at ``scheduler``, or of an embedded LocalCluster of ``workers``
     single-threaded worker processes (default: one per core). Interrupted (Ctrl-C), it closes
-    without dask's own shutdown logs (:func:`_quiet_teardown`)."""
-    with _quiet_teardown() as silence:
-        if scheduler:
-            with Client(scheduler, timeout="20s") as client:
-                try:
-                    yield client
-                except KeyboardInterrupt:
-                    silence()
-                    raise
-            return
-        n = workers or os.cpu_count() or 1
-        with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                          silence_logs=logging.ERROR, preload=[worker_setup.__name__]) as cluster, \
-                Client(cluster) as client:
-            try:
-                yield client
-            except KeyboardInterrupt:
-                silence()
-                raise
+    without dask's own shutdown logs (:func:`_quiet_teardown`, still on while the client closes)."""
+    with _quiet_teardown() as silence, _client(scheduler, workers) as client:
+        try:
+            yield client
+        except KeyboardInterrupt:
+            silence()
+            raise
 
 
 def finished(futures: Iterable[Future]) -> Iterator[tuple[Future, Any]]:
