@@ -26,7 +26,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from fxt_offboard.analysis.metrics import compute_metrics
+from fxt_offboard.analysis.outcome import DIVERGED, Outcome, score_flight
 from fxt_offboard.base.config import replaced, split_keys
 from fxt_offboard.control import cascade as C
 from fxt_offboard.control.controllers import CONTROLLERS, controller_params
@@ -77,18 +77,27 @@ class Run:
 
 @dataclass(frozen=True)
 class RunResult:
-    """One run's outcome: the metrics of :func:`~fxt_offboard.analysis.metrics.compute_metrics`
-    (``timing.wall_time_s`` is None: runs share their group's threads), whether it diverged (the
-    simulator stopped it), the simulated time it flew, the ticks the NaN policy rejected, and its
-    log when asked for."""
+    """One run's result: the metrics of :func:`~fxt_offboard.analysis.metrics.compute_metrics` over
+    the scored part of its record (``timing.wall_time_s`` is None: runs share their group's
+    threads), its :class:`~fxt_offboard.analysis.outcome.Outcome`, the simulated time it was
+    scored over, the ticks the NaN policy rejected, and its log (the scored part) when asked for."""
 
     index: int
     run: Run
     metrics: dict
-    diverged: bool
+    outcome: Outcome
     flown_s: float
     invalid_ticks: int
     log: FlightLog | None = None
+
+    @property
+    def diverged(self) -> bool:
+        """The simulator stopped the run (a state not finite or beyond 10 km)."""
+        return self.outcome.kind == DIVERGED
+
+    @property
+    def flown(self) -> bool:
+        return self.outcome.flown
 
 
 @dataclass(frozen=True)
@@ -149,9 +158,9 @@ def _fly_one(i: int, run: Run, logs: bool) -> RunResult:
     flog = simulate(run.mission, run.controller, run.profile, profile_name=run.profile_name)
     flog.meta = dataclasses.replace(flog.meta, wall_time=None)  # as for the runs of a group
     n_planned = int(round(run.mission.duration / run.mission.control_dt))
-    return RunResult(i, run, compute_metrics(flog, run.mission.metrics), len(flog) < n_planned,
-                     len(flog) * run.mission.control_dt, int(flog.meta.extra.get("invalid_ticks", 0)),
-                     flog if logs else None)
+    part, metrics, outcome = score_flight(flog, run.mission, stopped=len(flog) < n_planned)
+    return RunResult(i, run, metrics, outcome, len(part) * run.mission.control_dt,
+                     int(flog.meta.extra.get("invalid_ticks", 0)), part if logs else None)
 
 
 class _GroupArgs(NamedTuple):
@@ -215,7 +224,7 @@ def _fly_group(runs: list[Run], logs: bool):
         name = run.controller.lower()
         meta = flight_meta(run.mission, name, run.profile_name or run.profile.name, t_ob, invalid, None)
         flog = FlightLog.from_array(meta, log_rows[i, :n])
-        diverged = n < a.n_ticks
-        if diverged:
-            log.info("run %s (%s) diverged at t = %.2f s", run.tags or i, name, flog.t[-1])
-        yield (run, compute_metrics(flog, run.mission.metrics), diverged, n * a.dt, invalid, flog if logs else None)
+        part, metrics, outcome = score_flight(flog, run.mission, stopped=n < a.n_ticks)
+        if not outcome.flown:
+            log.info("run %s (%s): %s", run.tags or i, name, outcome.describe())
+        yield (run, metrics, outcome, len(part) * a.dt, invalid, part if logs else None)

@@ -17,6 +17,7 @@ from typing import Any
 
 from fxt_offboard.analysis.flight_table import write_flight_tables
 from fxt_offboard.analysis.html_report import metrics_html
+from fxt_offboard.analysis.outcome import Outcome
 from fxt_offboard.analysis.report import metrics_markdown, write_json
 from fxt_offboard.analysis.tables import DEFAULT_WIDTH, format_table, periodic_disturbance
 from fxt_offboard.mission import Mission, missions_dir
@@ -25,19 +26,26 @@ from fxt_offboard.sim.flightlog import FlightLog
 __all__ = ["Results", "run_block"]
 
 
-def run_block(flog: FlightLog, planned_s: float | None, reason: str | None = None) -> dict[str, Any]:
+def run_block(flog: FlightLog, planned_s: float | None, reason: str | None = None,
+              outcome: Outcome | None = None) -> dict[str, Any]:
     """The ``run`` object of a controller's metrics (docs/json-schema.md): whether the flight covered
-    the whole mission. The record of a flight that covers it ends one control period before
-    ``planned_s`` in lockstep; in real time the last state the offboard recorded can be up to two
-    periods older than its clock (the state on its way over the link, the autopilot's tick), so a
-    record ending within 2.5 periods of the plan covers it. ``reason`` says why one did not
-    (interrupted, diverged, link lost)."""
+    the whole mission, and its ``outcome`` (:mod:`fxt_offboard.analysis.outcome`). The record of a
+    flight that covers it ends one control period before ``planned_s`` in lockstep; in real time the
+    last state the offboard recorded can be up to two periods older than its clock (the state on its
+    way over the link, the autopilot's tick), so a record ending within 2.5 periods of the plan
+    covers it. ``reason`` says why one did not (interrupted, link lost); a run that was not flown
+    gives the outcome's."""
     dt = float(flog.meta.control_dt)
     t_end = float(flog.t[-1]) + dt if len(flog) else 0.0
     completed = None if planned_s is None else bool(t_end >= float(planned_s) - 2.5 * dt)
-    return {"completed": completed, "t_end_s": t_end,
-            "duration_planned_s": None if planned_s is None else float(planned_s),
-            "reason": None if completed else reason}
+    if outcome is not None and not outcome.flown:
+        completed, reason = False, outcome.describe()
+    block = {"completed": completed, "t_end_s": t_end,
+             "duration_planned_s": None if planned_s is None else float(planned_s),
+             "reason": None if completed else reason}
+    if outcome is not None:
+        block["outcome"] = outcome.as_dict()
+    return block
 
 
 @dataclass(eq=False)

@@ -24,7 +24,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from fxt_offboard.analysis.compare import write_report
-from fxt_offboard.analysis.metrics import compute_metrics
+from fxt_offboard.analysis.outcome import score_flight
 from fxt_offboard.analysis.results import Results, run_block
 from fxt_offboard.control.controllers import CONTROLLERS
 from fxt_offboard.control.gains import Profile, bundled_profiles, load_profile, profile_path
@@ -78,8 +78,11 @@ def simulate(mission: Mission | str | os.PathLike[str], controllers: str | Seque
             res.interrupted = name
             log.warning("interrupted while flying %s; keeping the %d controller(s) that finished", name, len(res))
             break
-        metrics = compute_metrics(flog, m.metrics)
-        metrics["run"] = run_block(flog, m.duration, "stopped early (diverged)")
+        n_planned = int(round(m.duration / m.control_dt))
+        flog, metrics, outcome = score_flight(flog, m, stopped=len(flog) < n_planned)
+        metrics["run"] = run_block(flog, m.duration, outcome=outcome)
+        if not outcome.flown:
+            log.warning("%s: %s", name, outcome.describe())
         res.logs[name] = flog
         res.metrics[name] = metrics
     return res
@@ -124,13 +127,12 @@ def score_tlog(tlog: str | os.PathLike[str], mission: Mission, name: str | None 
     # (imported here: the MAVLink layer it reads with costs a simulate-only process about 0.05 s)
     from fxt_offboard.analysis.flight_from_tlog import flight_from_tlog
 
-    flog = flight_from_tlog(tlog)
-    m = compute_metrics(flog, mission.metrics)
+    flog, m, outcome = score_flight(flight_from_tlog(tlog), mission)
     if wall_time is not None:
         flog.meta.extra["wall_time_run"] = wall_time
         m["timing"]["wall_time_s"] = wall_time
         m["timing"]["real_time_factor"] = flog.duration / wall_time if wall_time > 0 else None
-    run = run_block(flog, mission.duration, reason or "the log ends early")
+    run = run_block(flog, mission.duration, reason or "the log ends early", outcome)
     if completed is False and run["completed"]:
         run.update(completed=False, reason=reason or "did not complete")
     m["run"] = run

@@ -13,6 +13,7 @@ import numpy as np
 import pyarrow as pa
 
 from fxt_offboard.analysis.figure import agg_figure
+from fxt_offboard.campaign.rows import flown_mask
 from fxt_offboard.campaign.summary import column
 
 __all__ = ["campaign_plots"]
@@ -32,7 +33,7 @@ def _groups(table: pa.Table) -> list[tuple[str, np.ndarray]]:
 
 
 def _ok(table: pa.Table) -> np.ndarray:
-    return ~np.array(table.column("diverged").to_pylist(), dtype=bool)
+    return flown_mask(table)
 
 
 def _box(table: pa.Table, out: Path) -> Path:

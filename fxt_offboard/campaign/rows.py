@@ -1,8 +1,10 @@
 """One table row per run: every value the run set and every metric, flat and typed for Parquet.
 
 Columns: ``run`` (index), ``scenario``, ``controller``, ``profile``; each set key by its dotted name
-(vectors split as ``key[0]``, ``key[1]``, ...); ``diverged``, ``error`` (why a run could not be
-flown, else empty), ``flown_s``, ``invalid_ticks``; the metrics of
+(vectors split as ``key[0]``, ``key[1]``, ...); ``outcome`` (``flown``, ``lost_control``,
+``diverged``, ``refused``: :mod:`fxt_offboard.analysis.outcome`), ``outcome_t_s`` and
+``outcome_reason`` (when and why a run was not flown), ``error`` (why a run could not be flown, else
+empty), ``flown_s`` (the simulated time scored), ``invalid_ticks``; the metrics of
 :func:`~fxt_offboard.analysis.metrics.compute_metrics` flattened with ``_`` (``rmse_window_x``,
 ``effort_saturation_frac``, ...), per reference step aggregated over the steps (``settling_s_x``:
 the longest, ``overshoot_pct_x``: the largest, ``settled_x``: every step settled), and for the
@@ -16,9 +18,13 @@ import math
 from collections.abc import Mapping
 from typing import Any
 
+import numpy as np
+import pyarrow as pa
+
+from fxt_offboard.analysis.outcome import FLOWN, REFUSED, Outcome
 from fxt_offboard.campaign.spec import RunSpec
 
-__all__ = ["row_of", "flat_metrics", "AXES"]
+__all__ = ["row_of", "flat_metrics", "AXES", "flown_mask"]
 
 AXES = ("x", "y", "z", "yaw")
 _SKIP = ("controller", "profile", "params", "timing", "steps", "run")
@@ -86,14 +92,22 @@ def _values(spec: RunSpec) -> dict[str, Any]:
     return out
 
 
-def row_of(spec: RunSpec, metrics: Mapping[str, Any] | None, diverged: bool, flown_s: float, invalid_ticks: int,
-           error: str = "") -> dict[str, Any]:
-    """The table row of one run (``metrics`` None for a run that could not be flown: ``error`` says why)."""
+def row_of(spec: RunSpec, metrics: Mapping[str, Any] | None, outcome: Outcome | None, flown_s: float,
+           invalid_ticks: int, error: str = "") -> dict[str, Any]:
+    """The table row of one run (``metrics`` None for a run that could not be flown: ``error`` says
+    why, and its outcome is ``refused``)."""
+    if error or outcome is None:
+        outcome = Outcome(REFUSED, None, error or "not flown")
     row: dict[str, Any] = {"run": spec.index, "scenario": spec.scenario, "controller": spec.controller,
                            "profile": spec.profile}
     row.update(_values(spec))
-    row.update({"diverged": bool(diverged) or bool(error), "error": error, "flown_s": float(flown_s),
-                "invalid_ticks": int(invalid_ticks)})
+    row.update({"outcome": outcome.kind, "outcome_t_s": outcome.t_s, "outcome_reason": outcome.reason or "",
+                "error": error, "flown_s": float(flown_s), "invalid_ticks": int(invalid_ticks)})
     if metrics is not None:
         row.update(flat_metrics(metrics))
     return row
+
+
+def flown_mask(table: pa.Table) -> np.ndarray:
+    """True for the rows of runs that were flown (outcome ``flown``)."""
+    return np.array([o == FLOWN for o in table.column("outcome").to_pylist()], dtype=bool)

@@ -6,7 +6,7 @@ Determinism: every sampled value and noise seed derives from the campaign seed a
 scenario index (:func:`fxt_offboard.campaign.spec.expand`), and a run's numbers do not depend on
 the batch or the worker that flew it, so the table is the same with any number of workers, on an
 embedded ``LocalCluster`` or on a cluster, and again when rerun or resumed. A run that cannot be
-flown (a sampled value out of range) or that diverges is a row flagged ``diverged`` (and ``error``
+flown (a sampled value out of range) is a row with outcome ``refused`` (and ``error``
 for the first), never a lost batch.
 """
 
@@ -76,11 +76,11 @@ def fly_specs(camp: Campaign, specs: list[RunSpec]) -> list[dict]:
                             tags={"run": s.index}).varied(s.overrides))
             ok.append(s)
         except (ConfigError, ValueError) as exc:
-            rows[s.index] = row_of(s, None, True, 0.0, 0, error=str(exc))
+            rows[s.index] = row_of(s, None, None, 0.0, 0, error=str(exc))
     if runs:
         res = fly_batch(runs, n_threads=1)
         for s, r in zip(ok, res):
-            rows[s.index] = row_of(s, r.metrics, r.diverged, r.flown_s, r.invalid_ticks)
+            rows[s.index] = row_of(s, r.metrics, r.outcome, r.flown_s, r.invalid_ticks)
     return [rows[s.index] for s in specs]
 
 

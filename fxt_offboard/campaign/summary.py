@@ -1,6 +1,7 @@
 """What a campaign's table says, per controller and profile: median, 5th and 95th percentiles of the
-chosen metrics over the runs that were flown to the end, the failure rate (diverged or not flyable)
-and the rotor saturation (``summary.json``, ``summary.md``)."""
+chosen metrics over the runs that were flown, the runs that were not, by outcome (lost control,
+diverged, refused: :mod:`fxt_offboard.analysis.outcome`), and the rotor saturation
+(``summary.json``, ``summary.md``)."""
 
 from __future__ import annotations
 
@@ -14,13 +15,15 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
+from fxt_offboard.analysis.outcome import DIVERGED, FLOWN, LOST, REFUSED
 from fxt_offboard.base.text import COLUMNS, fit_lines
 
 __all__ = ["summarize", "write_summary", "summary_rows", "terminal_text", "SUMMARY_METRICS", "column", "LEGEND"]
 
 #: what a summary table's cells are
-LEGEND = ("Cells: median [5th, 95th percentile] over the runs flown to the end; failures are runs that "
-          "diverged or could not be flown.")
+LEGEND = ("Cells: median [5th, 95th percentile] over the runs flown; lost: runs that lost control (attitude "
+          "past the failure detector's limit, far off the path, ground contact at speed), div: diverged, "
+          "ref: could not be flown.")
 
 #: the metrics the summary reports (columns of runs.parquet)
 SUMMARY_METRICS = ("rmse_window_x", "rmse_window_y", "rmse_window_z", "rmse_window_yaw", "rmse_x", "rmse_y",
@@ -43,10 +46,12 @@ def _stats(x: np.ndarray) -> dict[str, float | None]:
 
 
 def summarize(table: pa.Table, metrics: Sequence[str] = SUMMARY_METRICS) -> dict[str, Any]:
-    """``{"groups": [{controller, profile, runs, failure_rate, saturation_mean, <metric>: stats}]}``."""
+    """``{"groups": [{controller, profile, runs, outcomes: {kind: count}, failure_rate, saturation_mean,
+    <metric>: stats}]}``; the metrics over the runs flown, ``failure_rate`` the fraction that was not."""
     ctrl = table.column("controller").to_pylist()
     prof = table.column("profile").to_pylist()
-    div = np.array(table.column("diverged").to_pylist(), dtype=bool)
+    kinds = np.array(table.column("outcome").to_pylist(), dtype=object)
+    div = kinds != FLOWN
     cols = {m: column(table, m) for m in metrics}
     sat = column(table, "effort_saturation_frac")
     groups = []
@@ -54,12 +59,17 @@ def summarize(table: pa.Table, metrics: Sequence[str] = SUMMARY_METRICS) -> dict
         sel = np.array([(c, p) == key for c, p in zip(ctrl, prof)])
         ok = sel & ~div
         g: dict[str, Any] = {"controller": key[0], "profile": key[1], "runs": int(sel.sum()),
+                             "outcomes": {k: int((kinds[sel] == k).sum()) for k in (FLOWN, LOST, DIVERGED, REFUSED)},
                              "failure_rate": float(div[sel].mean()) if sel.any() else None,
                              "saturation_mean": float(np.nanmean(sat[ok])) if ok.any() else None}
         for m in metrics:
             g[m] = _stats(cols[m][ok])
         groups.append(g)
-    return {"schema": "fxt-offboard/campaign-summary/1", "runs": table.num_rows, "groups": groups}
+    return {"schema": "fxt-offboard/campaign-summary/2", "runs": table.num_rows, "groups": groups}
+
+
+#: the columns of a summary row before its metrics (controller, profile, runs, outcomes, saturation)
+_FIRST = 7
 
 
 def _cell(s: dict, scale: float = 1.0) -> str:
@@ -72,11 +82,11 @@ def summary_rows(summary: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
     """(header, rows) of the summary table: one row per controller and profile, median [p5, p95]
     per metric that any group has."""
     ms = [m for m in SUMMARY_METRICS if any(g[m]["n"] for g in summary["groups"])]
-    header = ["controller", "profile", "runs", "failures", "saturation", *ms]
+    header = ["controller", "profile", "runs", "lost", "div", "ref", "saturation", *ms]
     rows = []
     for g in summary["groups"]:
-        fr, sat = g["failure_rate"], g["saturation_mean"]
-        rows.append([g["controller"], g["profile"], str(g["runs"]), "-" if fr is None else f"{100 * fr:.1f} %",
+        sat, oc = g["saturation_mean"], g["outcomes"]
+        rows.append([g["controller"], g["profile"], str(g["runs"]), str(oc[LOST]), str(oc[DIVERGED]), str(oc[REFUSED]),
                      "-" if sat is None else f"{100 * sat:.2f} %", *(_cell(g[m]) for m in ms)])
     return header, rows
 
@@ -97,14 +107,14 @@ def terminal_text(summary: dict[str, Any], title: str, width: int = COLUMNS) -> 
     metrics make it)."""
     header, rows = summary_rows(summary)
     lines = [f"{title}: {summary['runs']} runs", ""]
-    firsts = [header[:5], *(r[:5] for r in rows)]
-    w = [max(len(r[i]) for r in firsts) for i in range(5)]
+    firsts = [header[:_FIRST], *(r[:_FIRST] for r in rows)]
+    w = [max(len(r[i]) for r in firsts) for i in range(_FIRST)]
     lines += ["  ".join(c.ljust(w[i]) if i < 2 else c.rjust(w[i]) for i, c in enumerate(r)).rstrip() for r in firsts]
-    metrics = header[5:]
+    metrics = header[_FIRST:]
     if metrics:
         labels = [f"{r[0]}/{r[1]}" for r in rows]
         name_w = max(len(m) for m in metrics)
-        col_w = [max(len(lab), *(len(r[5 + j]) for j in range(len(metrics)))) for lab, r in zip(labels, rows)]
+        col_w = [max(len(lab), *(len(r[_FIRST + j]) for j in range(len(metrics)))) for lab, r in zip(labels, rows)]
         start = 0
         while start < len(rows):
             end, used = start, name_w
@@ -113,7 +123,7 @@ def terminal_text(summary: dict[str, Any], title: str, width: int = COLUMNS) -> 
                 end += 1
             lines += ["", "  ".join([" " * name_w, *(labels[i].ljust(col_w[i]) for i in range(start, end))]).rstrip()]
             for j, m in enumerate(metrics):
-                lines.append("  ".join([m.ljust(name_w), *(rows[i][5 + j].ljust(col_w[i])
+                lines.append("  ".join([m.ljust(name_w), *(rows[i][_FIRST + j].ljust(col_w[i])
                                                            for i in range(start, end))]).rstrip())
             start = end
     lines += ["", LEGEND]

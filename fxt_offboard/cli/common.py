@@ -20,7 +20,6 @@ from fxt_offboard.control.controllers import CONTROLLERS
 from fxt_offboard.control.gains import bundled_profiles
 from fxt_offboard.control.registry import controller_names
 from fxt_offboard.mavlink.ports import PortInUse, check_udp_bindable
-from fxt_offboard.mavlink.signing import SigningError, load_key
 from fxt_offboard.mission import Mission, load_mission
 from fxt_offboard.sim.warm import ready
 
@@ -184,6 +183,8 @@ def signing_key(args: argparse.Namespace) -> bytes | None:
     path: Path | None = getattr(args, "signing_key", None)
     if not path:
         return None
+    from fxt_offboard.mavlink.signing import SigningError, load_key  # pymavlink's dialect: 25 ms of start-up
+
     try:
         return load_key(path)
     except SigningError as exc:

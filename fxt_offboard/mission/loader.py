@@ -15,6 +15,7 @@ from fxt_offboard.base.airframe import Airframe, airframe_path, bundled_airframe
 from fxt_offboard.base.config import ConfigError, check_keys, field, from_table, load_toml, not_found
 from fxt_offboard.mission.disturbance_specs import DISTURBANCE_KINDS, DisturbanceSpec
 from fxt_offboard.mission.limits import MAX_STEPS, RATE_LIMIT_HZ, TIME_LIMIT_S
+from fxt_offboard.mission.loss import LossLimits
 from fxt_offboard.mission.mission import InitialState, MetricWindows, Mission, RefStep, Scenario, Sensors
 
 __all__ = ["load_mission", "bundled_missions", "missions_dir", "mission_files"]
@@ -56,7 +57,7 @@ class _MissionHeader:
 
 
 
-_TOP_KEYS = frozenset({"mission", "initial", "reference", "scenario", "metrics"})
+_TOP_KEYS = frozenset({"mission", "initial", "reference", "scenario", "metrics", "outcome"})
 
 
 def missions_dir() -> Path:
@@ -203,6 +204,9 @@ def load_mission(path: str | os.PathLike[str]) -> Mission:
     metrics = MetricWindows()
     if "metrics" in doc:
         metrics = from_table(MetricWindows, _require_table(doc, "metrics", source), source, "metrics")
+    outcome = LossLimits()
+    if "outcome" in doc:
+        outcome = from_table(LossLimits, _require_table(doc, "outcome", source), source, "outcome")
     return Mission(
         name=header.name,
         source=source,
@@ -214,6 +218,7 @@ def load_mission(path: str | os.PathLike[str]) -> Mission:
         steps=steps,
         scenario=scenario,
         metrics=metrics,
+        outcome=outcome,
         description=header.description,
         autopilot_rate_hz=header.autopilot_rate_hz,
     )

@@ -16,6 +16,8 @@ y left, z up (FLU), SI throughout; angles are in degrees only where the key name
     [scenario.sensors]   pos_noise_m, vel_noise_m_s, att_noise_deg, rate_noise_rad_s, delay_s, seed
     [[scenario.disturbance]]   kind = paper_force | paper_moment | constant | step | sinusoid, ...
     [metrics]            t_from, window, step_times, settle_band, smooth_s
+    [outcome]            roll_deg, pitch_deg, roll_ttri_s, pitch_ttri_s, path_error_m, path_error_s,
+                         ground_z_m, ground_speed_m_s (when a run is lost: :mod:`fxt_offboard.mission.loss`)
 
 Every malformed file raises a single :class:`~fxt_offboard.base.config.ConfigError` naming the file,
 the dotted key (``reference.step[2].t``, ``scenario.disturbance[0].kind``) and what was expected.
@@ -35,6 +37,7 @@ from fxt_offboard.base.airframe import Airframe
 from fxt_offboard.base.config import ConfigError, field
 from fxt_offboard.mission.disturbance_specs import DisturbanceSpec
 from fxt_offboard.mission.limits import RATE_LIMIT_HZ, TIME_LIMIT_S
+from fxt_offboard.mission.loss import LossLimits
 from fxt_offboard.plant.disturbances import Composite, Disturbance
 from fxt_offboard.plant.vehicle_config import InitialState, Sensors, VehicleConfig
 
@@ -120,6 +123,7 @@ class Mission:
     steps: tuple[RefStep, ...]
     scenario: Scenario = Scenario()
     metrics: MetricWindows = MetricWindows()
+    outcome: LossLimits = LossLimits()
     description: str = ""
     autopilot_rate_hz: float | None = None
     _times: tuple[float, ...] = dataclasses.field(init=False, repr=False, compare=False)

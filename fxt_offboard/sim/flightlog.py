@@ -133,6 +133,10 @@ class FlightLog:
             raise ValueError(f"log rows have {rows.shape[1]} columns, expected {c}")
         return cls(meta=meta, **arrays)
 
+    def head(self, n: int) -> FlightLog:
+        """The first ``n`` rows (copies), with the same meta."""
+        return FlightLog(meta=self.meta, **{name: getattr(self, name)[:n].copy() for name in LOG_FIELDS})
+
     @property
     def duration(self) -> float:
         return float(self.t[-1] - self.t[0]) if len(self.t) > 1 else 0.0

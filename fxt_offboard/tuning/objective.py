@@ -18,6 +18,8 @@ from typing import Any
 
 from dask.distributed import Client, Future
 
+from fxt_offboard.analysis.outcome import FLOWN
+
 from fxt_offboard.campaign.runner import fly_specs, gathered
 from fxt_offboard.campaign.spec import Campaign, RunSpec, batches, expand
 
@@ -56,7 +58,7 @@ def _finite(row: Mapping[str, Any], key: str) -> float | None:
 
 
 def run_failed(row: Mapping[str, Any]) -> bool:
-    return bool(row.get("diverged")) or bool(row.get("error")) or any(_finite(row, k) is None for k in RMSE_AXES)
+    return row.get("outcome") != FLOWN or bool(row.get("error")) or any(_finite(row, k) is None for k in RMSE_AXES)
 
 
 def run_cost(row: Mapping[str, Any]) -> float:

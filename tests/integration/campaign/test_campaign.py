@@ -111,7 +111,7 @@ def test_a_small_campaign_on_two_workers_gives_the_same_table_as_on_one(tmp_path
         by.setdefault(r["scenario"], set()).add((r["controller"], r["mission.scenario.mass_scale"],
                                                  r["mission.scenario.sensors.seed"]))
     assert all(len(v) == 2 and len({m for _, m, _ in v}) == 1 for v in by.values())
-    assert not any(r["diverged"] for r in a) and all(0.0 <= r["rmse_window_z"] < 1.0 for r in a)
+    assert all(r["outcome"] == "flown" for r in a) and all(0.0 <= r["rmse_window_z"] < 1.0 for r in a)
     # and it reads back with pandas and polars
     import pandas
     import polars
@@ -132,7 +132,7 @@ def test_the_cli_writes_the_folder_and_a_rerun_reproduces_it(tmp_path):
     summary = json.loads((tmp_path / "c" / "summary.json").read_text())
     assert [g["controller"] for g in summary["groups"]] == ["afxtdobc", "bc"]
     assert all(g["runs"] == 6 and g["failure_rate"] == 0.0 for g in summary["groups"])
-    assert "12 runs" in r.stdout and re.search(r"(?m)^afxtdobc +recommended +6 +0\.0 %", r.stdout), r.stdout
+    assert "12 runs" in r.stdout and re.search(r"(?m)^afxtdobc +recommended +6 +0 +0 +0 ", r.stdout), r.stdout
     assert max(len(ln) for ln in r.stdout.splitlines()) <= 100
     # one page a browser opens from disk: the summary table, every figure embedded, the command
     page = (tmp_path / "c" / "index.html").read_text()

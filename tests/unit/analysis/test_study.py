@@ -42,7 +42,7 @@ def test_simulate_returns_the_results_the_cli_prints(hover):
     assert isinstance(res, Results) and list(res) == ["bc", "esobc"] and len(res) == 2
     assert set(res["bc"]) >= {"rmse", "rmse_window", "steps", "effort", "timing", "run"}
     assert res["bc"]["run"] == {"completed": True, "t_end_s": pytest.approx(10.0), "duration_planned_s": 10.0,
-                                "reason": None}
+                                "reason": None, "outcome": {"kind": "flown", "t_s": None, "reason": None}}
     assert len(res.logs["esobc"]) == 2500 and res.interrupted is None
     # and the table is the one the commands print (header, sections, legend)
     text = str(res)

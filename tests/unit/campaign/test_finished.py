@@ -44,7 +44,7 @@ def test_a_cancelled_batch_raises_instead_of_standing_for_its_rows(client):
     fut = client.submit(_held, 1, pure=False)
     fut.cancel()
     try:
-        with pytest.raises(BaseException, match="") as err:
+        with pytest.raises(BaseException) as err:
             list(finished([fut]))
         assert "Cancelled" in type(err.value).__name__
     finally:

@@ -33,16 +33,16 @@ low = 0.9
 high = 1.1
 """
 
-ROW = {"diverged": False, "error": "", "rmse_window_x": 0.01, "rmse_window_y": 0.02, "rmse_window_z": 0.03,
+ROW = {"outcome": "flown", "error": "", "rmse_window_x": 0.01, "rmse_window_y": 0.02, "rmse_window_z": 0.03,
        "rmse_window_yaw": 0.04, "effort_saturation_frac": 0.05}
 
 
 def test_a_run_costs_its_mean_window_rmse_plus_saturation_and_a_failure_a_constant():
     assert run_cost(ROW) == pytest.approx(0.025 + SAT_WEIGHT * 0.05)
-    assert run_cost({**ROW, "diverged": True}) == FAILURE_COST
+    assert run_cost({**ROW, "outcome": "lost_control"}) == FAILURE_COST
     assert run_cost({**ROW, "error": "mass_scale out of range"}) == FAILURE_COST
     assert run_cost({**ROW, "rmse_window_z": None}) == FAILURE_COST
-    o = objective([ROW, {**ROW, "diverged": True}])
+    o = objective([ROW, {**ROW, "outcome": "lost_control"}])
     assert o.value == pytest.approx((run_cost(ROW) + FAILURE_COST) / 2) and o.failures == 1 and o.runs == 2
     assert o.rmse == pytest.approx(0.025) and o.saturation == pytest.approx(0.05)
 
