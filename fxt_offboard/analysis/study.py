@@ -82,7 +82,7 @@ def simulate(mission: Mission | str | os.PathLike[str], controllers: str | Seque
         flog, metrics, outcome = score_flight(flog, m, stopped=len(flog) < n_planned)
         metrics["run"] = run_block(flog, m.duration, outcome=outcome)
         if not outcome.flown:
-            log.warning("%s: %s", name, outcome.describe())
+            log.info("%s: %s", name, outcome.describe())
         res.logs[name] = flog
         res.metrics[name] = metrics
     return res

@@ -135,8 +135,15 @@ def groups(results: Mapping[str, Mapping[str, Any]], step_stat: str = "mean") ->
 
 
 def _names(results: Mapping[str, Mapping[str, Any]]) -> list[str]:
-    return [f"{name} (incomplete)" if (m.get("run") or {}).get("completed") is False else str(name)
-            for name, m in results.items()]
+    """Each controller's name, ``(lost_control)`` or ``(diverged)`` after a run that was not flown
+    and ``(incomplete)`` after one that did not cover the mission otherwise."""
+    out = []
+    for name, m in results.items():
+        run = m.get("run") or {}
+        kind = (run.get("outcome") or {}).get("kind", "flown")
+        out.append(f"{name} ({kind})" if kind != "flown" else
+                   f"{name} (incomplete)" if run.get("completed") is False else str(name))
+    return out
 
 
 def _sections(gs: Sequence[Group], first: int, width: int) -> list[list[Group]]:

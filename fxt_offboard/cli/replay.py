@@ -11,6 +11,7 @@ from pathlib import Path
 from fxt_offboard.analysis import replay
 from fxt_offboard.analysis.flight_from_tlog import flight_from_tlog
 from fxt_offboard.analysis.metrics import compute_metrics
+from fxt_offboard.analysis.outcome import score_flight
 from fxt_offboard.analysis.replay_csv import export_csv, export_named_arrays
 from fxt_offboard.analysis.replay_ulog import (
     UlogError,
@@ -157,11 +158,14 @@ def _our_flight(args: argparse.Namespace, contents: TlogContents, path: Path) ->
     if mission is None:
         print(f"(mission {flog.meta.mission!r} is not a bundled one: metrics over the default windows of\n"
               f" docs/design.md §12; --mission FILE scores the flight over its own)")
-    m = compute_metrics(flog, mission.metrics if mission is not None else MetricWindows())
+    if mission is not None:
+        flog, m, outcome = score_flight(flog, mission)
+        m["run"] = run_block(flog, mission.duration, "the log ends early (interrupted, or the link was lost)",
+                             outcome)
+    else:
+        m = compute_metrics(flog, MetricWindows())
     res = Results({flog.meta.controller: m}, {flog.meta.controller: flog}, mission, flog.meta.profile,
                   meta={"mission": flog.meta.mission, "source": str(path)})
-    if mission is not None:
-        m["run"] = run_block(flog, mission.duration, "the log ends early (interrupted, or the link was lost)")
     print(res.table(wide=args.wide), end="")
     if args.json:
         print(f"metrics written to {res.write_json(args.json)}")

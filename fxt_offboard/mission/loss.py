@@ -4,10 +4,11 @@ The attitude rule is PX4's failure detector with PX4's defaults (``FD_FAIL_R``, 
 ``FD_FAIL_R_TTRI``, ``FD_FAIL_P_TTRI`` in src/modules/commander/failure_detector/
 failure_detector_params.c; the test in ``FailureDetector::updateAttitudeStatus``): ``|roll|`` or
 ``|pitch|`` of the ZYX Euler angles beyond the limit, held for the trigger time. The SITL's own
-failure detector reads the same defaults from here (one copy). Two rules PX4 has no parameter for
-complete it: the vehicle farther than ``path_error_m`` from the reference path for longer than
-``path_error_s`` (the path: the straight segment from the previous reference point to the current
-one), and ground contact (``z <= ground_z_m``, z up) faster than ``ground_speed_m_s``.
+failure detector reads the same defaults (:mod:`fxt_offboard.base.px4_failure`, one copy). Two
+rules PX4 has no parameter for complete it: the vehicle farther than ``path_error_m`` from the
+reference path for longer than ``path_error_s`` (the path: the straight segment from the previous
+reference point to the current one), and ground contact (``z <= ground_z_m``, z up) faster than
+``ground_speed_m_s``.
 """
 
 from __future__ import annotations
@@ -15,14 +16,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from fxt_offboard.base.config import field
+from fxt_offboard.base.px4_failure import FD_FAIL_DEG, FD_FAIL_TTRI_S
 from fxt_offboard.mission.limits import TIME_LIMIT_S
 
-__all__ = ["LossLimits", "FD_FAIL_DEG", "FD_FAIL_TTRI_S"]
-
-#: PX4's default FD_FAIL_R and FD_FAIL_P [deg] (failure_detector_params.c)
-FD_FAIL_DEG = 60.0
-#: PX4's default FD_FAIL_R_TTRI and FD_FAIL_P_TTRI [s]
-FD_FAIL_TTRI_S = 0.3
+__all__ = ["LossLimits"]
 
 
 @dataclass(frozen=True)

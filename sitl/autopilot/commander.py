@@ -1,6 +1,7 @@
 """The commander (PX4's ``commander``): arming and its refusals, mode switching rules, the
-offboard-loss failsafe, the land detector with auto-disarm, and what the vehicle flies in each
-mode (the AUTO modes and the orbit through :class:`~sitl.autopilot.navigator.Navigator`). Time
+offboard-loss failsafe, the failure detector's lockdown and flight termination
+(:mod:`sitl.autopilot.failure_detector`), the land detector with auto-disarm, and what the vehicle
+flies in each mode (the AUTO modes and the orbit through :class:`~sitl.autopilot.navigator.Navigator`). Time
 ``now`` is simulated seconds since boot.
 
 It talks to the rest of the autopilot through three callables: ``say(severity, text)`` (a
@@ -16,12 +17,14 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import common as mavlink
 
 from fxt_offboard.mavlink.px4 import AutoSub, Main, mode_name
+from sitl.autopilot.failure_detector import LOCKDOWN_TEXT, TERMINATE_TEXT, FailureDetector
 from sitl.autopilot.land_detector import LandDetector
 from sitl.autopilot.navigator import Navigator, Orbit
-from sitl.autopilot.param_table import OBL_ACT_LAND, OBL_ACT_RTL
+from sitl.autopilot.param_table import CBRK_FLIGHTTERM_KEY, OBL_ACT_LAND, OBL_ACT_RTL
 from sitl.autopilot.parameters import ParamStore
 from sitl.autopilot.setpoints import OffboardSetpoint
-from sitl.autopilot.vehicle import IdleCommand, PositionCommand, RatesCommand, Vehicle, VehicleCommand
+from sitl.autopilot.vehicle import (AttitudeCommand, IdleCommand, PositionCommand, RatesCommand, Vehicle,
+                                    VehicleCommand)
 
 __all__ = ["Commander", "FORCE_DISARM_MAGIC", "MANUAL_MODES", "POSCTL_ORBIT"]
 
@@ -33,7 +36,7 @@ POSCTL_ORBIT = 1  # PX4_CUSTOM_SUB_MODE_POSCTL_ORBIT: the orbit shows as POSCTL 
 
 
 class Commander:
-    """Vehicle state machine: mode (``main``, ``sub``), ``armed``, ``failsafe``."""
+    """Vehicle state machine: mode (``main``, ``sub``), ``armed``, ``failsafe``, ``terminated``."""
 
     def __init__(self, vehicle: Vehicle, params: ParamStore, say: Callable[[int, str], None],
                  heartbeat: Callable[[float], None], offboard_setpoint: Callable[[], OffboardSetpoint | None],
@@ -45,6 +48,7 @@ class Commander:
         self.offboard_setpoint = offboard_setpoint
         self.nav = Navigator(vehicle, params, say, reached)
         self.land_detector = LandDetector(params)
+        self.fd = FailureDetector(params)
         self.reset()
 
     def reset(self) -> None:
@@ -52,6 +56,8 @@ class Commander:
         self.sub: int = AutoSub.LOITER
         self.armed = False
         self.failsafe = False
+        self.terminated = False  # flight termination (PX4's NAVIGATION_STATE_TERMINATION): motors off until reboot
+        self.fd.reset()
         self.t_arm: float | None = None
         self.t_landed: float | None = None
         self.took_off = False
@@ -99,6 +105,9 @@ class Commander:
     def _arm(self, now: float) -> int:
         if self.armed:
             return M.MAV_RESULT_ACCEPTED
+        if self.terminated:
+            self.say(M.MAV_SEVERITY_CRITICAL, "Arming denied: flight terminated, reboot first")
+            return M.MAV_RESULT_DENIED
         if self.failsafe:
             self.say(M.MAV_SEVERITY_CRITICAL, "Arming denied: failsafe active")
             return M.MAV_RESULT_DENIED
@@ -135,7 +144,7 @@ class Commander:
         """MAV_CMD_DO_SET_MODE / SET_MODE with PX4's custom mode: the MAV_RESULT.
 
         ``takeoff_alt`` [m, local ENU z] for AUTO.TAKEOFF (None: MIS_TAKEOFF_ALT above home)."""
-        if not (math.isfinite(base_mode) and math.isfinite(main)):
+        if not (math.isfinite(base_mode) and math.isfinite(main)) or self.terminated:
             return M.MAV_RESULT_DENIED
         if not int(base_mode) & M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED:
             return M.MAV_RESULT_UNSUPPORTED
@@ -211,8 +220,58 @@ class Commander:
         return M.MAV_RESULT_ACCEPTED
 
     # ------------------------------------------------------------------ per tick
+    def terminate(self, now: float, text: str) -> None:
+        """Flight termination (PX4's ``Action::Terminate``): the outputs go to their failsafe values
+        (for a multicopter: rotors off) until reboot; the HEARTBEAT says MAV_STATE_FLIGHT_TERMINATION."""
+        if self.terminated:
+            return
+        self.say(M.MAV_SEVERITY_EMERGENCY, text)
+        self.terminated = True
+        self.failsafe = True
+        self.enter(Main.MANUAL, 0, now)  # (PX4 reports TERMINATION with the MANUAL main mode)
+        self.heartbeat(now)
+
+    def flight_termination(self, p1: float, now: float) -> int:
+        """MAV_CMD_DO_FLIGHTTERMINATION (PX4's Commander::handle_command): param1 > 0.5 terminates an
+        armed vehicle; anything else is denied."""
+        if not (math.isfinite(p1) and p1 > 0.5) or not self.armed:
+            return M.MAV_RESULT_DENIED
+        self.terminate(now, "Flight termination commanded")
+        return M.MAV_RESULT_ACCEPTED
+
+    def _attitude_controlled(self) -> bool:
+        """PX4's ``flag_control_attitude_enabled`` (ModeUtil/control_mode.cpp) for the current mode."""
+        if self.main == Main.ACRO or self.terminated:
+            return False
+        if self.main == Main.OFFBOARD:
+            return isinstance(self._cmd, (PositionCommand, AttitudeCommand))
+        return True
+
+    def _failure_check(self, now: float) -> None:
+        """The failure detector on the estimated attitude, and PX4's reaction to a critical failure
+        (failsafe.cpp ``checkStateAndMode``): lockdown within COM_LKDOWN_TKO + COM_SPOOLUP_TIME of
+        arming, else termination unless CBRK_FLIGHTTERM is engaged."""
+        v = self.vehicle
+        est = v.estimator if v.estimator is not None else v
+        roll, pitch, _ = est.euler  # (|roll| and |pitch| are the same in FLU/ENU and FRD/NED)
+        was = self.fd.critical
+        if not self.fd.update(now, roll, pitch, self.armed and self._attitude_controlled()) or was:
+            return
+        p = self.params
+        what = f"attitude failure ({self.fd.reason()})"
+        if self.t_arm is not None and now - self.t_arm < p["COM_LKDOWN_TKO"] + p["COM_SPOOLUP_TIME"]:
+            self.say(M.MAV_SEVERITY_EMERGENCY, LOCKDOWN_TEXT)
+            self.disarm(now, what)
+        elif int(p["CBRK_FLIGHTTERM"]) != CBRK_FLIGHTTERM_KEY:
+            self.terminate(now, TERMINATE_TEXT)
+        else:
+            self.say(M.MAV_SEVERITY_CRITICAL, f"{what.capitalize()}: CBRK_FLIGHTTERM engaged, no action")
+
     def vehicle_command(self, now: float) -> VehicleCommand:
         """What the vehicle flies over the next period; the offboard-loss failsafe acts first."""
+        if self.terminated:
+            self._cmd = IdleCommand()
+            return self._cmd
         if self.main == Main.OFFBOARD and not self.offboard_alive(now):
             act = int(self.params["COM_OBL_RC_ACT"])
             sub = {OBL_ACT_LAND: AutoSub.LAND, OBL_ACT_RTL: AutoSub.RTL}.get(act, AutoSub.LOITER)
@@ -241,7 +300,8 @@ class Commander:
         return cmd
 
     def after_step(self, now: float) -> None:
-        """Land detector, landing and auto-disarm (COM_DISARM_LAND, COM_DISARM_PRFLT)."""
+        """Failure detector, land detector, landing and auto-disarm (COM_DISARM_LAND, COM_DISARM_PRFLT)."""
+        self._failure_check(now)
         v = self.vehicle
         cmd = self._cmd
         climb = isinstance(cmd, PositionCommand) and cmd.climb_from(v.pos[2])

@@ -99,6 +99,8 @@ class CommandHandler:
             return c.set_mode(flag, Main.AUTO, AutoSub.TAKEOFF, now, alt)
         if k == M.MAV_CMD_NAV_LAND:
             return c.set_mode(flag, Main.AUTO, AutoSub.LAND, now)
+        if k == M.MAV_CMD_DO_FLIGHTTERMINATION:
+            return c.flight_termination(p[0], now)
         if k == M.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return c.set_mode(flag, Main.AUTO, AutoSub.RTL, now)
         if k == M.MAV_CMD_DO_REPOSITION:

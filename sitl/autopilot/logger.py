@@ -167,7 +167,7 @@ class FlightLogger:
         """What makes the on-change topics publish at once."""
         c = self.commander
         ld = c.land_detector
-        return {"vehicle_status": (c.armed, c.main, c.sub, c.failsafe),
+        return {"vehicle_status": (c.armed, c.main, c.sub, c.failsafe, c.terminated),
                 "vehicle_land_detected": (ld.ground_contact, ld.maybe_landed, ld.landed),
                 "home_position": tuple(c.home)}
 
@@ -190,7 +190,9 @@ class FlightLogger:
 
     def _status_fields(self):
         c = self.commander
-        if c.main == Main.POSCTL and c.sub == POSCTL_ORBIT:
+        if c.terminated:
+            nav = NAV_STATE["TERMINATION"]
+        elif c.main == Main.POSCTL and c.sub == POSCTL_ORBIT:
             nav = NAV_STATE["ORBIT"]
         else:
             nav = NAV_STATE.get(mode_name(c.main, c.sub), 4)

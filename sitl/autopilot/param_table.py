@@ -20,11 +20,15 @@ import math
 from dataclasses import dataclass
 
 from fxt_offboard.control.rate_control import PX4_RATE_DEFAULTS as _RATE
+from fxt_offboard.base.px4_failure import FD_FAIL_DEG, FD_FAIL_TTRI_S
 from sitl.autopilot.attitude_control import PX4_ATTITUDE_DEFAULTS as _ATT
 from sitl.autopilot.position_control import PX4_POSITION_DEFAULTS as _POS
 
 __all__ = ["ParamSpec", "PARAM_SPECS", "READ_ONLY", "OBL_ACT_LAND", "OBL_ACT_HOLD", "OBL_ACT_RTL",
-           "airframe_defaults"]
+           "airframe_defaults", "CBRK_FLIGHTTERM_KEY"]
+
+#: the value of CBRK_FLIGHTTERM that disables flight termination (PX4's circuit_breaker.h)
+CBRK_FLIGHTTERM_KEY = 121212
 
 # COM_OBL_RC_ACT values (PX4): what to do when offboard setpoints stop
 OBL_ACT_RTL = 3
@@ -85,6 +89,15 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _i("COM_ARM_WO_GPS", 1, 0, 2, "arming without GPS", used=False),
     _i("NAV_RCL_ACT", 2, 0, 6, "RC-loss action (the SITL has no RC: never triggered)", used=False),
     _i("NAV_DLL_ACT", 0, 0, 6, "data-link-loss action (not simulated)", used=False),
+    # failure detector (sitl/autopilot/failure_detector.py)
+    _i("FD_FAIL_R", int(FD_FAIL_DEG), 0, 180, "roll beyond this is an attitude failure [deg]; 0 off"),
+    _i("FD_FAIL_P", int(FD_FAIL_DEG), 0, 180, "pitch beyond this is an attitude failure [deg]; 0 off"),
+    _f("FD_FAIL_R_TTRI", FD_FAIL_TTRI_S, 0.02, 5.0, "roll failure trigger time [s]"),
+    _f("FD_FAIL_P_TTRI", FD_FAIL_TTRI_S, 0.02, 5.0, "pitch failure trigger time [s]"),
+    _i("CBRK_FLIGHTTERM", CBRK_FLIGHTTERM_KEY, 0, 121212,
+       "flight-termination circuit breaker (121212: an attitude failure in flight terminates nothing)"),
+    _f("COM_LKDOWN_TKO", 3.0, -1.0, 5.0, "an attitude failure this long after spool-up is a lockdown [s]"),
+    _f("COM_SPOOLUP_TIME", 1.0, 0.0, 30.0, "rotor spool-up time after arming [s]"),
     # navigator
     _f("MIS_TAKEOFF_ALT", 2.5, 0.0, 80.0, "takeoff altitude above home [m]"),
     _f("NAV_ACC_RAD", 10.0, 0.05, 200.0, "mission acceptance radius when an item has none [m]"),

@@ -253,7 +253,8 @@ class Streams:
             base |= _AUTO_FLAGS
         elif c.main in (Main.POSCTL, Main.ALTCTL):
             base |= _POS_FLAGS
-        status = M.MAV_STATE_CRITICAL if c.failsafe else (M.MAV_STATE_ACTIVE if c.armed else M.MAV_STATE_STANDBY)
+        status = (M.MAV_STATE_FLIGHT_TERMINATION if c.terminated else M.MAV_STATE_CRITICAL if c.failsafe else
+                  M.MAV_STATE_ACTIVE if c.armed else M.MAV_STATE_STANDBY)
         return self._pack(self.enc.heartbeat_encode(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_PX4, base,
                                                     custom_mode(c.main, c.sub), status))
 
