@@ -40,9 +40,9 @@ def run_block(flog: FlightLog, planned_s: float | None, reason: str | None = Non
     completed = None if planned_s is None else bool(t_end >= float(planned_s) - 2.5 * dt)
     if outcome is not None and not outcome.flown:
         completed, reason = False, outcome.describe()
-    block = {"completed": completed, "t_end_s": t_end,
-             "duration_planned_s": None if planned_s is None else float(planned_s),
-             "reason": None if completed else reason}
+    block: dict[str, Any] = {"completed": completed, "t_end_s": t_end,
+                             "duration_planned_s": None if planned_s is None else float(planned_s),
+                             "reason": None if completed else reason}
     if outcome is not None:
         block["outcome"] = outcome.as_dict()
     return block

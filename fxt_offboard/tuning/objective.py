@@ -19,7 +19,6 @@ from typing import Any
 from dask.distributed import Client, Future
 
 from fxt_offboard.analysis.outcome import FLOWN
-
 from fxt_offboard.campaign.runner import fly_specs, gathered
 from fxt_offboard.campaign.spec import Campaign, RunSpec, batches, expand
 

@@ -23,8 +23,7 @@ from sitl.autopilot.navigator import Navigator, Orbit
 from sitl.autopilot.param_table import CBRK_FLIGHTTERM_KEY, OBL_ACT_LAND, OBL_ACT_RTL
 from sitl.autopilot.parameters import ParamStore
 from sitl.autopilot.setpoints import OffboardSetpoint
-from sitl.autopilot.vehicle import (AttitudeCommand, IdleCommand, PositionCommand, RatesCommand, Vehicle,
-                                    VehicleCommand)
+from sitl.autopilot.vehicle import AttitudeCommand, IdleCommand, PositionCommand, RatesCommand, Vehicle, VehicleCommand
 
 __all__ = ["Commander", "FORCE_DISARM_MAGIC", "MANUAL_MODES", "POSCTL_ORBIT"]
 

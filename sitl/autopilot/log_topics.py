@@ -15,7 +15,8 @@ U64, F, D, U8, B, I32, U32, U16 = "uint64_t", "float", "double", "uint8_t", "boo
 
 # vehicle_status.nav_state values (PX4 vehicle_status.msg)
 NAV_STATE = {"MANUAL": 0, "ALTCTL": 1, "POSCTL": 2, "AUTO.MISSION": 3, "AUTO.LOITER": 4, "AUTO.RTL": 5,
-             "ACRO": 10, "TERMINATION": 13, "OFFBOARD": 14, "STABILIZED": 15, "AUTO.TAKEOFF": 17, "AUTO.LAND": 18, "ORBIT": 21}
+             "ACRO": 10, "TERMINATION": 13, "OFFBOARD": 14, "STABILIZED": 15, "AUTO.TAKEOFF": 17, "AUTO.LAND": 18,
+             "ORBIT": 21}
 ARMING_STATE_STANDBY, ARMING_STATE_ARMED = 1, 2
 
 

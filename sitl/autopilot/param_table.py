@@ -19,8 +19,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from fxt_offboard.control.rate_control import PX4_RATE_DEFAULTS as _RATE
 from fxt_offboard.base.px4_failure import FD_FAIL_DEG, FD_FAIL_TTRI_S
+from fxt_offboard.control.rate_control import PX4_RATE_DEFAULTS as _RATE
 from sitl.autopilot.attitude_control import PX4_ATTITUDE_DEFAULTS as _ATT
 from sitl.autopilot.position_control import PX4_POSITION_DEFAULTS as _POS
 
