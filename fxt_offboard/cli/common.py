@@ -25,7 +25,7 @@ from fxt_offboard.sim.warm import ready
 
 __all__ = ["Progress", "controllers", "load_mission_arg", "signing_key", "command_line", "UserError", "HelpFormatter",
            "add_command", "say", "cores_ready", "output_file", "output_dir", "add_table_option", "default_tlog",
-           "port_free"]
+           "port_free", "LOST_CONTROL_EXIT"]
 
 RUNS_DIR = Path("runs")
 """Where ``fxt run`` and ``fxt fly`` keep their tlogs when neither --tlog nor --json says where."""
@@ -36,6 +36,7 @@ RUNS_DIR = Path("runs")
 FLIGHT_FAILED_EXIT = 1  # fxt fly / fxt run: the flight could not be flown (no autopilot, link lost)
 NOT_A_LOG_EXIT = 3  # fxt replay: the file holds no MAVLink frame and is no ULog
 RERUN_DIFFERS_EXIT = 4  # fxt replay --rerun: the re-run does not reproduce the logged commands
+LOST_CONTROL_EXIT = 6  # fxt fly / fxt run: the mission's loss rules fired (scored up to the loss)
 
 def cores_ready(cores, quiet: bool) -> None:
     """Compile or load the compiled cores a command flies before it starts timing anything, saying

@@ -15,6 +15,7 @@ from fxt_offboard.base.config import ConfigError
 from fxt_offboard.base.text import short_path
 from fxt_offboard.cli.common import (
     FLIGHT_FAILED_EXIT,
+    LOST_CONTROL_EXIT,
     Progress,
     UserError,
     add_command,
@@ -33,7 +34,7 @@ from fxt_offboard.control.cascade import cascade_step
 from fxt_offboard.control.gains import load_profile
 from fxt_offboard.mavlink.ports import udp_port_holder
 from fxt_offboard.mavlink.transport import endpoint_from_url
-from fxt_offboard.offboard.flight import FlightError, FlyOptions, NoAutopilot, fly_mission
+from fxt_offboard.offboard.flight import ON_LOSS, FlightError, FlyOptions, NoAutopilot, fly_mission
 from fxt_offboard.offboard.pilot import TAKEN_OVER_EXIT
 
 __all__ = ["add_parser", "add_flight_options", "run", "check_connect_url"]
@@ -52,6 +53,10 @@ def add_flight_options(s) -> None:
                                              "(default: runs/MISSION-CONTROLLER-TIME.tlog; fxt run: next to --json "
                                              "when given)")
     s.add_argument("--realtime", action="store_true", help="real-time clock instead of lockstep")
+    s.add_argument("--on-loss", choices=ON_LOSS, default="hold",
+                   help="once the mission's loss rules fire (tilt past PX4's FD_FAIL_R/P, far off the path, "
+                        "ground contact at speed): hand the vehicle to the autopilot's Hold, ask for flight "
+                        "termination, or fly on (default: hold); exit 6")
     s.add_argument("--signing-key", type=Path, metavar="FILE",
                    help="MAVLink 2 signing: key file (32 bytes or a passphrase)")
     s.add_argument("--no-delay-comp", action="store_true",
@@ -134,7 +139,8 @@ def run(args: argparse.Namespace) -> int:
     output_file(tlog, "--tlog")
     # a separate process flies against a separate SITL process: busy-poll in lockstep
     options = FlyOptions(output=args.output, lockstep=not args.realtime, spin=True,
-                         rt_priority=10 if args.realtime else 0, delay_comp=not args.no_delay_comp)
+                         rt_priority=10 if args.realtime else 0, delay_comp=not args.no_delay_comp,
+                         on_loss=args.on_loss)
     cores_ready((cascade_step,), args.quiet)  # (the controller's; before the flight's first tick)
     try:
         out = fly_mission(mission, name[0], profile, options, args.connect.strip(), tlog,
@@ -164,6 +170,9 @@ def run(args: argparse.Namespace) -> int:
     if out.taken_over and not out.reason.startswith("interrupted"):
         print(f"fxt fly: {out.reason}: let go (exit {TAKEN_OVER_EXIT})", file=sys.stderr)
         return TAKEN_OVER_EXIT
+    if out.lost is not None:
+        print(f"fxt fly: {out.lost} (exit {LOST_CONTROL_EXIT})", file=sys.stderr)
+        return LOST_CONTROL_EXIT
     if out.completed:
         return 0
     return 130 if out.reason.startswith("interrupted") else 1

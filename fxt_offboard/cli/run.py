@@ -17,6 +17,7 @@ from fxt_offboard.analysis.study import score_tlog
 from fxt_offboard.base.config import ConfigError
 from fxt_offboard.cli.common import (
     FLIGHT_FAILED_EXIT,
+    LOST_CONTROL_EXIT,
     UserError,
     add_command,
     check_lockstep_rates,
@@ -93,7 +94,8 @@ def run(args: argparse.Namespace) -> int:
         tlog = tlogs[name]
         r = run_both(Path(mission.source), name, args.profile, args.output, tlog, lockstep=not args.realtime,
                      speed=args.speed, quiet=args.quiet, signing_key_file=args.signing_key, faults=faults,
-                     extra_fly_args=("--no-delay-comp",) if args.no_delay_comp else (), px4_only=args.px4_only)
+                     extra_fly_args=(*(("--no-delay-comp",) if args.no_delay_comp else ()), "--on-loss",
+                                     args.on_loss), px4_only=args.px4_only)
         ulogs[name] = r.ulogs
         if r.relay is not None:
             st = r.relay
@@ -102,13 +104,15 @@ def run(args: argparse.Namespace) -> int:
                   f"{st.duplicated['up']} up")
         if r.returncode == 2:  # fxt fly said why in one line (a tlog it could not write)
             return 2
-        if r.returncode not in (0, 130, TAKEN_OVER_EXIT):
+        if r.returncode not in (0, 130, TAKEN_OVER_EXIT, LOST_CONTROL_EXIT):
             kept = f"; tlog kept: {tlog}" if tlog.exists() else ""
             print(f"fxt run: the flight with {name} failed (exit {r.returncode}){kept}", file=sys.stderr)
             return FLIGHT_FAILED_EXIT
         interrupted = r.returncode == 130
         taken = r.returncode == TAKEN_OVER_EXIT
-        reason = "interrupted" if interrupted else ("taken over by the pilot or a failsafe" if taken else None)
+        lost = r.returncode == LOST_CONTROL_EXIT
+        reason = "interrupted" if interrupted else ("taken over by the pilot or a failsafe" if taken else
+                                                    "lost control" if lost else None)
         try:
             one = score_tlog(tlog, mission, name, completed=reason is None, reason=reason, wall_time=r.wall_time)
         except ValueError as exc:
@@ -123,6 +127,8 @@ def run(args: argparse.Namespace) -> int:
             results.logs.update(one.logs)
         if taken:
             rc = rc or TAKEN_OVER_EXIT
+        if lost:
+            rc = rc or LOST_CONTROL_EXIT
         if interrupted:
             results.interrupted = name
             rc = 130

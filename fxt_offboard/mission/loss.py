@@ -13,13 +13,14 @@ reference point to the current one), and ground contact (``z <= ground_z_m``, z 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 from fxt_offboard.base.config import field
 from fxt_offboard.base.px4_failure import FD_FAIL_DEG, FD_FAIL_TTRI_S
 from fxt_offboard.mission.limits import TIME_LIMIT_S
 
-__all__ = ["LossLimits"]
+__all__ = ["LossLimits", "LossWatch"]
 
 
 @dataclass(frozen=True)
@@ -37,3 +38,54 @@ class LossLimits:
     ground_z_m: float = field(0.0, unit="m", min=-1e4, max=1e4, doc="height of the ground (z up)")
     ground_speed_m_s: float = field(1.0, unit="m/s", gt=0.0, max=1e3,
                                     doc="ground contact faster than this is a crash")
+
+
+class LossWatch:
+    """The rules of :class:`LossLimits` applied one state at a time (the offboard's view while it
+    flies; :func:`fxt_offboard.analysis.outcome.detect_outcome` applies them to a whole record, and
+    a test holds the two to the same answer). ``update`` returns why the run is lost, or None."""
+
+    def __init__(self, limits: LossLimits):
+        self.lim = limits
+        self._since: dict[str, float | None] = {"roll": None, "pitch": None, "path": None}
+        self._ref: tuple[float, float, float] | None = None
+        self._prev_ref: tuple[float, float, float] | None = None
+
+    def _held(self, key: str, cond: bool, t: float, hold_s: float) -> bool:
+        if not cond:
+            self._since[key] = None
+            return False
+        since = self._since[key]
+        if since is None:
+            since = self._since[key] = t
+        return t - since >= hold_s - 1e-9
+
+    def _path_distance(self, pos, ref) -> float:
+        ref = (float(ref[0]), float(ref[1]), float(ref[2]))
+        if self._ref is None:
+            self._ref = self._prev_ref = ref
+        elif ref != self._ref:
+            self._prev_ref, self._ref = self._ref, ref
+        a = self._prev_ref
+        assert a is not None
+        ab = [ref[i] - a[i] for i in range(3)]
+        ap = [float(pos[i]) - a[i] for i in range(3)]
+        den = sum(v * v for v in ab)
+        u = min(1.0, max(0.0, sum(ap[i] * ab[i] for i in range(3)) / den)) if den > 0.0 else 0.0
+        return math.sqrt(sum((ap[i] - u * ab[i]) ** 2 for i in range(3)))
+
+    def update(self, t: float, pos, vel, euler, ref_pos) -> str | None:
+        lim = self.lim
+        for key, ang, deg, hold in (("roll", euler[0], lim.roll_deg, lim.roll_ttri_s),
+                                    ("pitch", euler[1], lim.pitch_deg, lim.pitch_ttri_s)):
+            a = math.degrees(abs(ang))
+            if deg > 0.0 and self._held(key, a > deg, t, hold):
+                return f"{key} {a:.0f} deg beyond {deg:g} deg for {hold:g} s"
+        d = self._path_distance(pos, ref_pos)
+        if self._held("path", d > lim.path_error_m, t, lim.path_error_s):
+            where = f"{d / 1e3:.3g} km" if d >= 1e3 else f"{d:.3g} m"
+            return f"{where} from the reference path for {lim.path_error_s:g} s (limit {lim.path_error_m:g} m)"
+        speed = math.sqrt(sum(float(v) ** 2 for v in vel))
+        if float(pos[2]) <= lim.ground_z_m and speed > lim.ground_speed_m_s:
+            return f"hit the ground at {speed:.1f} m/s"
+        return None

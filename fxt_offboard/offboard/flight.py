@@ -39,10 +39,11 @@ from fxt_offboard.mavlink.layouts import (
     state_from_odometry,
     tick_internals,
 )
-from fxt_offboard.mavlink.px4 import Main
+from fxt_offboard.mavlink.px4 import AutoSub, Main
 from fxt_offboard.mavlink.tlog import TlogWriter
 from fxt_offboard.mavlink.transport import endpoint_from_url, spin_readable
 from fxt_offboard.mission import Mission
+from fxt_offboard.mission.loss import LossWatch
 from fxt_offboard.mission.scenario import disturbance_onsets
 from fxt_offboard.offboard.client import OffboardClient
 from fxt_offboard.offboard.pilot import PilotWatch, TakenOver
@@ -63,6 +64,11 @@ _FXT_NAME = FXT_ARRAY_NAME.encode()
 _ACT = FastMessage.from_class(M.MAVLink_set_actuator_control_target_message)
 _DFA = FastMessage.from_class(M.MAVLink_debug_float_array_message)
 SPIN_S = 0.002  # lockstep: poll this long for the next state before blocking (wake-up latency)
+#: what the offboard does once the mission's loss rules (fxt_offboard.mission.loss) fire in flight:
+#: hand the vehicle to the autopilot's Hold (whose own failure detector then watches it), ask for
+#: flight termination (MAV_CMD_DO_FLIGHTTERMINATION: rotors off), or keep flying the mission
+ON_LOSS = ("hold", "terminate", "continue")
+LOST_WATCH_S = 5.0  # s sim time: how long the offboard stays on the link after the on-loss action
 
 
 class FlightError(RuntimeError):
@@ -79,6 +85,7 @@ class Phase(enum.Enum):
     ARM = "arm"
     FLY = "fly"
     LAND = "land"
+    LOST = "lost"  # control lost: the on-loss action asked for, waiting for the vehicle to come down
     DONE = "done"
 
 
@@ -99,10 +106,13 @@ class FlyOptions:
     param_timeout: float = 2.0  # s wall: waiting for the autopilot's rate-loop parameters (rates, real time)
     state_hold_s: float = 0.1  # s wall, real time: a state this old is not acted on (the last setpoint is held)
     state_timeout_s: float = 1.0  # s wall, real time: a state this old ends the flight (FlightError)
+    on_loss: str = "hold"  # once the mission's loss rules fire: "hold", "terminate" or "continue" (ON_LOSS)
 
     def __post_init__(self) -> None:
         if self.output not in ("motors", "rates"):
             raise ValueError("output must be 'motors' or 'rates'")
+        if self.on_loss not in ON_LOSS:
+            raise ValueError(f"on_loss must be one of {list(ON_LOSS)}")
 
 
 @dataclass
@@ -119,6 +129,7 @@ class FlightOutcome:
     stale_holds: int = 0  # real-time ticks not computed because the state was older than state_hold_s
     skipped_ticks: int = 0  # real-time ticks dropped after a stall of the offboard itself (no catch-up)
     tlog_error: str | None = None  # why the tlog stopped (a failed write); the flight went on without it
+    lost: str | None = None  # the loss rule that fired, with its time ("lost control at 2.77 s: roll ...")
 
 
 class OffboardFlight:
@@ -145,6 +156,8 @@ class OffboardFlight:
         self.periods: list[float] = []  # wall-clock tick periods of the real-time loop [s]
         self.land_requested = False
         self.pilot = PilotWatch()
+        self.watch = LossWatch(mission.outcome)
+        self.lost: str | None = None
         self.guard = StateGuard(options.state_hold_s, options.state_timeout_s)
         self._last_setpoint: Callable[[], bytes] | None = None
         # real time: motors predicted now; rates once the autopilot's rate gains are known (connect)
@@ -251,6 +264,9 @@ class OffboardFlight:
                 self.phase = Phase.LAND
                 self._t_land = t
                 c.command(M.MAV_CMD_NAV_LAND)
+        elif ph == Phase.LOST:
+            if (not c.armed and t - self._t_land > 0.1) or t - self._t_land > LOST_WATCH_S:
+                self.phase = Phase.DONE
         elif ph == Phase.LAND:
             self.pilot.check(c.heartbeat, landing=True)
             if not c.armed and t - self._t_land > 0.1:
@@ -259,6 +275,23 @@ class OffboardFlight:
                 raise FlightError(f"not disarmed {self.opt.land_timeout:g} s after the land command")
             elif c.mode == (Main.OFFBOARD, 0) and c.armed and (self.ticks % 100 == 0):
                 c.command(M.MAV_CMD_NAV_LAND)  # not taken up yet (lost on the link): ask again
+
+    def _on_loss(self, t: float, why: str) -> None:
+        """The loss rules fired: say so and take the on-loss action (:data:`ON_LOSS`)."""
+        self.lost = f"lost control at {t:.2f} s: {why}"
+        act = self.opt.on_loss
+        log.warning("%s; %s", self.lost, {"hold": "handing the vehicle to the autopilot's Hold",
+                                          "terminate": "asking for flight termination",
+                                          "continue": "flying on"}[act])
+        if act == "continue":
+            return
+        c = self.client
+        if act == "terminate":
+            c.command(M.MAV_CMD_DO_FLIGHTTERMINATION, 1.0)
+        else:
+            c.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, Main.AUTO, AutoSub.LOITER)
+        self.phase = Phase.LOST
+        self._t_land = t
 
     def _request(self, t: float) -> None:
         c = self.client
@@ -280,6 +313,10 @@ class OffboardFlight:
             state = dataclasses.replace(state, rotor=self.client.rotor_speeds)
         ref_pos, ref_vel, yaw, yaw_rate = self.mission.reference(t)
         ref = Reference(ref_pos, ref_vel, yaw, yaw_rate)
+        if self.phase == Phase.FLY and self.lost is None:
+            why = self.watch.update(t, state.pos, state.vel, state.euler, ref_pos)
+            if why is not None:
+                self._on_loss(t, why)
         pred = self.predictor
         c = self.client
         rtt, od_wall = (c.rtt, c.odometry_wall) if pred is not None else (None, None)
@@ -323,13 +360,15 @@ class OffboardFlight:
             # PX4's rule: once the pilot (or a failsafe) has the vehicle, nothing more goes out
             log.info("%s: no more setpoints or commands", exc)
             return self._outcome(False, str(exc), taken_over=True)
+        if self.lost is not None:
+            return self._outcome(False, self.lost)
         return self._outcome(True, "mission complete")
 
     def _outcome(self, completed: bool, reason: str, taken_over: bool = False) -> FlightOutcome:
         c = self.client
         return FlightOutcome(completed, reason, self.ticks, self._t_last, self.ctrl.invalid_ticks,
                              self.periods, c.bad_frames, c.unsigned_rejected, taken_over,
-                             self.guard.stale_holds, self.guard.skipped_ticks)
+                             self.guard.stale_holds, self.guard.skipped_ticks, lost=self.lost)
 
     _t_last = 0.0
 
