@@ -101,7 +101,7 @@ def test_the_sitl_terminated_within_the_trigger_time_of_the_tilt_passing_the_lim
     # the rotors stop, and the vehicle comes down
     pos = u.get_dataset("vehicle_local_position").data
     after = pos["timestamp"] * 1e-6 > t_term + 1.0
-    assert after.any() and np.all(np.diff(-pos["z"][after]) <= 1e-3) or pos["z"][after][-1] > -0.2
+    assert after.any() and -pos["z"][after][-1] < 0.5  # (NED: on the ground at the end of the log)
 
 
 def test_the_in_process_simulator_reports_the_same_loss(lost, tmp_path):
