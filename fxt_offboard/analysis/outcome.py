@@ -71,13 +71,14 @@ def _first_held(cond: np.ndarray, t: np.ndarray, hold_s: float) -> int | None:
     return int(k[ok[0]]) if ok.size else None
 
 
-def path_distance(flog: FlightLog) -> np.ndarray:
-    """Distance [m] of each sample from the reference path: the segment from the previous reference
-    point to the current one (a point before the first change of reference)."""
+def path_distance(flog: FlightLog) -> tuple[np.ndarray, np.ndarray]:
+    """Distance [m] of each sample from the reference path, and the length [m] of the path's
+    segment there: the segment from the previous reference point to the current one (a point
+    before the first change of reference)."""
     ref = flog.pos_ref
     n = len(ref)
     if n == 0:
-        return np.zeros(0)
+        return np.zeros(0), np.zeros(0)
     changed = np.zeros(n, dtype=bool)
     changed[1:] = np.any(ref[1:] != ref[:-1], axis=1)
     seg = np.cumsum(changed)
@@ -90,7 +91,7 @@ def path_distance(flog: FlightLog) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
         u = np.where(den > 0.0, np.einsum("ij,ij->i", ap, ab) / np.where(den > 0.0, den, 1.0), 0.0)
     u = np.clip(u, 0.0, 1.0)
-    return np.linalg.norm(ap - u[:, None] * ab, axis=1)
+    return np.linalg.norm(ap - u[:, None] * ab, axis=1), np.sqrt(den)
 
 
 def _length(m: float) -> str:
@@ -113,11 +114,12 @@ def detect_outcome(flog: FlightLog, limits: LossLimits, stopped: bool = False) -
                 k = _first_held(ang > lim, t, hold)
                 if k is not None:
                     events.append((k, f"{name} {ang[k]:.0f} deg beyond {lim:g} deg for {hold:g} s"))
-        dist = path_distance(flog)
-        k = _first_held(dist > limits.path_error_m, t, limits.path_error_s)
+        dist, seg = path_distance(flog)
+        bound = limits.path_error_m + limits.path_error_frac * seg
+        k = _first_held(dist > bound, t, limits.path_error_s)
         if k is not None:
             events.append((k, f"{_length(float(dist[k]))} from the reference path for {limits.path_error_s:g} s "
-                              f"(limit {limits.path_error_m:g} m)"))
+                              f"(limit {float(bound[k]):.3g} m)"))
         speed = np.linalg.norm(flog.vel, axis=1)
         hit = np.flatnonzero((flog.pos[:, 2] <= limits.ground_z_m) & (speed > limits.ground_speed_m_s))
         if hit.size:

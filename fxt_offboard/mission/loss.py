@@ -5,10 +5,11 @@ The attitude rule is PX4's failure detector with PX4's defaults (``FD_FAIL_R``, 
 failure_detector_params.c; the test in ``FailureDetector::updateAttitudeStatus``): ``|roll|`` or
 ``|pitch|`` of the ZYX Euler angles beyond the limit, held for the trigger time. The SITL's own
 failure detector reads the same defaults (:mod:`fxt_offboard.base.px4_failure`, one copy). Two
-rules PX4 has no parameter for complete it: the vehicle farther than ``path_error_m`` from the
-reference path for longer than ``path_error_s`` (the path: the straight segment from the previous
-reference point to the current one), and ground contact (``z <= ground_z_m``, z up) faster than
-``ground_speed_m_s``.
+rules PX4 has no parameter for complete it: the vehicle farther from the reference path than
+``path_error_m`` plus ``path_error_frac`` of the step's length, for longer than ``path_error_s``
+(the path: the straight segment from the previous reference point to the current one; the share of
+the step leaves a large step room to overshoot), and ground contact (``z <= ground_z_m``, z up)
+faster than ``ground_speed_m_s``.
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ class LossLimits:
     roll_ttri_s: float = field(FD_FAIL_TTRI_S, unit="s", min=0.02, max=5.0, doc="PX4 FD_FAIL_R_TTRI")
     pitch_ttri_s: float = field(FD_FAIL_TTRI_S, unit="s", min=0.02, max=5.0, doc="PX4 FD_FAIL_P_TTRI")
     path_error_m: float = field(5.0, unit="m", gt=0.0, max=1e4,
-                                doc="distance from the reference path beyond which the run is lost")
+                                doc="distance from the reference path beyond which the run is lost ...")
+    path_error_frac: float = field(0.5, min=0.0, max=100.0, doc="... plus this share of the step's length")
     path_error_s: float = field(1.0, unit="s", min=0.0, max=TIME_LIMIT_S, doc="... held this long")
     ground_z_m: float = field(0.0, unit="m", min=-1e4, max=1e4, doc="height of the ground (z up)")
     ground_speed_m_s: float = field(1.0, unit="m/s", gt=0.0, max=1e3,
@@ -60,7 +62,8 @@ class LossWatch:
             since = self._since[key] = t
         return t - since >= hold_s - 1e-9
 
-    def _path_distance(self, pos, ref) -> float:
+    def _path_distance(self, pos, ref) -> tuple[float, float]:
+        """(distance from the path, length of the path's segment)."""
         ref = (float(ref[0]), float(ref[1]), float(ref[2]))
         if self._ref is None:
             self._ref = self._prev_ref = ref
@@ -72,7 +75,7 @@ class LossWatch:
         ap = [float(pos[i]) - a[i] for i in range(3)]
         den = sum(v * v for v in ab)
         u = min(1.0, max(0.0, sum(ap[i] * ab[i] for i in range(3)) / den)) if den > 0.0 else 0.0
-        return math.sqrt(sum((ap[i] - u * ab[i]) ** 2 for i in range(3)))
+        return math.sqrt(sum((ap[i] - u * ab[i]) ** 2 for i in range(3))), math.sqrt(den)
 
     def update(self, t: float, pos, vel, euler, ref_pos) -> str | None:
         lim = self.lim
@@ -81,10 +84,11 @@ class LossWatch:
             a = math.degrees(abs(ang))
             if deg > 0.0 and self._held(key, a > deg, t, hold):
                 return f"{key} {a:.0f} deg beyond {deg:g} deg for {hold:g} s"
-        d = self._path_distance(pos, ref_pos)
-        if self._held("path", d > lim.path_error_m, t, lim.path_error_s):
+        d, length = self._path_distance(pos, ref_pos)
+        bound = lim.path_error_m + lim.path_error_frac * length
+        if self._held("path", d > bound, t, lim.path_error_s):
             where = f"{d / 1e3:.3g} km" if d >= 1e3 else f"{d:.3g} m"
-            return f"{where} from the reference path for {lim.path_error_s:g} s (limit {lim.path_error_m:g} m)"
+            return f"{where} from the reference path for {lim.path_error_s:g} s (limit {bound:.3g} m)"
         speed = math.sqrt(sum(float(v) ** 2 for v in vel))
         if float(pos[2]) <= lim.ground_z_m and speed > lim.ground_speed_m_s:
             return f"hit the ground at {speed:.1f} m/s"

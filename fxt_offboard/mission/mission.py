@@ -16,7 +16,8 @@ y left, z up (FLU), SI throughout; angles are in degrees only where the key name
     [scenario.sensors]   pos_noise_m, vel_noise_m_s, att_noise_deg, rate_noise_rad_s, delay_s, seed
     [[scenario.disturbance]]   kind = paper_force | paper_moment | constant | step | sinusoid, ...
     [metrics]            t_from, window, step_times, settle_band, smooth_s
-    [outcome]            roll_deg, pitch_deg, roll_ttri_s, pitch_ttri_s, path_error_m, path_error_s,
+    [outcome]            roll_deg, pitch_deg, roll_ttri_s, pitch_ttri_s, path_error_m, path_error_frac,
+                         path_error_s,
                          ground_z_m, ground_speed_m_s (when a run is lost: :mod:`fxt_offboard.mission.loss`)
 
 Every malformed file raises a single :class:`~fxt_offboard.base.config.ConfigError` naming the file,

@@ -201,7 +201,7 @@ def test_fxt_run_does_not_score_a_taken_over_flight_as_complete(hold_in_flight, 
     args = argparse.Namespace(mission="step_z", controller="afxtdobc", profile="recommended", output="motors",
                               realtime=False, speed=1.0, quiet=True, signing_key=None, link_loss=0.0,
                               link_delay_ms=0.0, link_jitter_ms=0.0, link_duplicate=0.0, link_seed=1,
-                              no_delay_comp=False, px4_only=False, json=tmp_path / "m.json",
+                              no_delay_comp=False, px4_only=False, on_loss="hold", json=tmp_path / "m.json",
                               tlog=tmp_path / "r.tlog", wide=False)
     # When it scores the flight
     rc = run_cli.run(args)
