@@ -1,6 +1,7 @@
 """Control allocation for the rotor layout :data:`fxt_offboard.base.airframe.PLUS` (the "+" quadrotor
 of docs/design.md §1 item 4): (T, tau_b) -> rotor speeds, the exact inverse of (2.3)/(2.5)
-(:func:`fxt_offboard.base.airframe.rotor_wrench`), with yaw-first desaturation (docs/design.md §8).
+(:func:`fxt_offboard.base.airframe.rotor_wrench`), with yaw-first desaturation (docs/design.md §8) and,
+as an option, airmode (roll and pitch kept by moving the collective thrust, as PX4's MC_AIRMODE).
 Which rotor serves which axis comes from the layout's rotor indices (``ROLL_POS`` ... ``CCW_B``).
 """
 
@@ -42,7 +43,7 @@ class Allocation(tuple[tuple[float, float, float, float], float, tuple[float, fl
 @jitable
 def allocate(l: float, rho: float, rho_bar: float, lo2: float, hi2: float,  # noqa: E741 -- l: the arm length of (2.3)
              thrust: float, tx: float, ty: float, tz: float,
-             om: FloatBuf) -> tuple[float, float, float, float, bool, bool]:
+             om: FloatBuf, airmode: bool = False) -> tuple[float, float, float, float, bool, bool]:
     """Inverse mixer with rotor limits, the exact inverse of (2.3)/(2.5) (docs/design.md §8); rotor
     speeds into ``om``.
 
@@ -52,8 +53,12 @@ def allocate(l: float, rho: float, rho_bar: float, lo2: float, hi2: float,  # no
     :data:`~fxt_offboard.base.airframe.PLUS`, ``Om1^2 = s0 - s2 + s3``, ``Om2^2 = s0 - s1 - s3``,
     ``Om3^2 = s0 + s2 + s3``, ``Om4^2 = s0 + s1 - s3``.
     Yaw authority is sacrificed first (|s3| shrunk to keep every Om_i^2 in range), then each Om_i^2
-    is clipped. Returns the applied thrust and torques recomputed from the clipped speeds, whether
-    anything was limited, and False when an input was not a number.
+    is clipped. With ``airmode`` the collective yields before roll and pitch do (PX4's
+    ``ControlAllocationSequentialDesaturation::mixAirmodeRP``): ``s0`` moves, up or down, until the
+    four yaw-free ``Om_i^2`` fit the rotor range, or, when their spread is wider than the range, to
+    its middle (the clip then shortens roll and pitch alike); yaw takes what is left. Returns the
+    applied thrust and torques recomputed from the clipped speeds, whether anything was limited,
+    and False when an input was not a number.
     """
     s0 = thrust / (4.0 * rho)
     s1 = tx / (2.0 * l * rho)
@@ -62,6 +67,8 @@ def allocate(l: float, rho: float, rho_bar: float, lo2: float, hi2: float,  # no
     # the yaw-free part of each rotor's Om^2, in om until it is clipped
     om[PITCH_NEG], om[ROLL_NEG], om[PITCH_POS], om[ROLL_POS] = s0 - s2, s0 - s1, s0 + s2, s0 + s1
     sat = False
+    if airmode:
+        sat = _shift_collective(om, lo2, hi2)
     # admissible interval for s3 from each rotor (+ s3 for the clockwise ones, - s3 for the others)
     lo_s3, hi_s3 = -math.inf, math.inf
     for i in range(4):
@@ -97,6 +104,25 @@ def allocate(l: float, rho: float, rho_bar: float, lo2: float, hi2: float,  # no
 
 
 @jitable
+def _shift_collective(om: FloatBuf, lo2: float, hi2: float) -> bool:
+    """Airmode's step: one shift of all four ``Om_i^2`` (the collective thrust) that brings them into
+    ``[lo2, hi2]``, or centres them there when they span more; True when it moved them."""
+    mn = min(min(om[0], om[1]), min(om[2], om[3]))
+    mx = max(max(om[0], om[1]), max(om[2], om[3]))
+    if mx - mn > hi2 - lo2:
+        d = 0.5 * (lo2 + hi2) - 0.5 * (mn + mx)
+    elif mn < lo2:
+        d = lo2 - mn
+    elif mx > hi2:
+        d = hi2 - mx
+    else:
+        return False
+    for i in range(4):
+        om[i] += d
+    return True
+
+
+@jitable
 def wrench(l: float, rho: float, rho_bar: float,  # noqa: E741 -- l: the arm length of (2.3)
            q0: float, q1: float, q2: float, q3: float) -> tuple[float, float, float, float]:
     """Thrust and body torques of squared rotor speeds ``q_i = Om_i^2``, (2.3) and (2.5) of the
@@ -108,18 +134,19 @@ class Allocator:
     """:func:`allocate` for one airframe: ``allocate(T, tau_x, tau_y, tau_z) -> Allocation``."""
 
     def __init__(self, arm_length: float, thrust_coeff: float, drag_coeff: float,
-                 omega_min: float, omega_max: float) -> None:
+                 omega_min: float, omega_max: float, airmode: bool = False) -> None:
         self.l = arm_length
         self.rho = thrust_coeff
         self.rho_bar = drag_coeff
         self.lo2 = omega_min * omega_min
         self.hi2 = omega_max * omega_max
+        self.airmode = bool(airmode)
         self._om = np.zeros(4)
 
     def allocate(self, thrust: float, tx: float, ty: float, tz: float) -> Allocation:
         om = self._om
         t_app, q0, q1, q2, sat, ok = allocate(self.l, self.rho, self.rho_bar, self.lo2, self.hi2, thrust, tx, ty, tz,
-                                             om)
+                                             om, self.airmode)
         if not ok:
             raise ValueError("non-finite allocation input")
         return Allocation(((float(om[0]), float(om[1]), float(om[2]), float(om[3])), float(t_app),

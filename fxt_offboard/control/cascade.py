@@ -53,7 +53,8 @@ STAB_COLS = 7  # kind, k, b, a, b_exp, delta, k_lin
 CP_OBS_T = CP_STAB + 12 * STAB_COLS  # observer blocks: type, wrap, AFxTDO gains (3 x 7), ESO betas (3 x 3)
 OBS_COLS = 2 + 3 * AFX_COLS + 9
 CP_OBS_R = CP_OBS_T + OBS_COLS
-CP_SIZE = CP_OBS_R + OBS_COLS
+CP_AIRMODE = CP_OBS_R + OBS_COLS  # the allocation keeps roll and pitch by moving the collective (allocation.py)
+CP_SIZE = CP_AIRMODE + 1
 
 # ---------------------------------------------------------------- state cs
 CS_INIT = 0  # 5 flags: position filter, attitude filter, prefilter, translational, rotational observer
@@ -323,7 +324,7 @@ def _torque_allocation(cp: F64, cs: F64, tr: Trig, w_b: V3, thrust_d: float, tau
     tau_b = (j0[0] * wt[0] + gyro[0], j0[1] * wt[1] + gyro[1], j0[2] * wt[2] + gyro[2])
     om = out[OUT_ROTOR:OUT_ROTOR + 4]
     t_app, tq0, tq1, tq2, sat, ok = allocate(cp[CP_L], cp[CP_RHO], cp[CP_RHOBAR], cp[CP_LO2], cp[CP_HI2], thrust_d,
-                                             tau_b[0], tau_b[1], tau_b[2], om)
+                                             tau_b[0], tau_b[1], tau_b[2], om, cp[CP_AIRMODE] != 0.0)
     if not ok:
         err[0] = 1.0
     om_r = spin_sum(om[0], om[1], om[2], om[3])

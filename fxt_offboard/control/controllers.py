@@ -132,6 +132,7 @@ def controller_params(name: str, airframe: Airframe, profile: Profile) -> tuple[
     cp[C.CP_PSI_MEAS], cp[C.CP_CORIOLIS], cp[C.CP_GYRO] = c.use_psi_meas, c.coriolis, c.gyro_comp
     cp[C.CP_CLAMP] = c.filt_disc == "clamp"
     cp[C.CP_MEAS_ROTOR] = c.observer_rotors == "measured"
+    cp[C.CP_AIRMODE] = c.airmode
     cp[C.CP_A], cp[C.CP_B] = a, b
     cp[C.CP_FZ_MIN], cp[C.CP_TILT_MAX], cp[C.CP_WF] = c.fz_min_g * af.gravity, c.tilt_max, c.prefilter_wf
     t_ob = None

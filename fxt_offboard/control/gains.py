@@ -46,6 +46,8 @@ class CommonGains:
     use_psi_meas: bool = field(True, doc="(3.41) with measured psi (true) or psi_d (paper)")
     coriolis: bool = field(True, doc="add Cn in (3.60) (deviation D8)")
     gyro_comp: bool = field(True, doc="rotor gyroscopic compensation in tau_b (docs/design.md §6.4)")
+    airmode: bool = field(False, doc="allocation keeps roll and pitch torque by moving the collective thrust, "
+                                     "as PX4's MC_AIRMODE (docs/design.md §8)")
     filt_disc: str = field("clamp", doc="command-filter discretization", choices=("clamp", "euler"))
     q_tau: float = field(0.0, unit="s", doc="Q-filter on position estimates (AFxTDOBC, ESOBC); 0 = off",
                          min=0.0, max=100.0)

@@ -107,6 +107,9 @@ PARAM_SPECS: tuple[ParamSpec, ...] = (
     _f("RTL_CONE_ANG", 45.0, 0.0, 90.0, "return: cone half-angle lowering the return altitude near home [deg]; 0 off"),
     _f("RTL_LAND_DELAY", 0.0, -1.0, 300.0, "return: hover this long over home before landing [s]; < 0 forever"),
     _i("GF_ACTION", 1, 0, 5, "geofence action (fences are stored, not enforced)", used=False),
+    # mixer
+    _i("MC_AIRMODE", 0, 0, 2, "airmode: 1 keeps roll and pitch torque by moving the collective thrust "
+       "(2, PX4's yaw airmode, flies as 1)", (0, 1, 2)),
     # multicopter position control
     _f("MPC_THR_HOVER", 0.5, 0.1, 0.8, "hover thrust (normalized collective thrust)"),
     _f("MPC_THR_MIN", 0.12, 0.05, 1.0, "lowest collective thrust in the air (normalized)"),

@@ -186,6 +186,7 @@ def apply_params(params: ParamStore, vehicle) -> None:
             raise ParamError(f"position control: {exc}") from None
     if vehicle.att_ctrl.gains != ag:
         vehicle.att_ctrl = type(vehicle.att_ctrl)(ag)
+    vehicle.alloc.airmode = params["MC_AIRMODE"] >= 1
 
 
 def _param_id(msg) -> str:

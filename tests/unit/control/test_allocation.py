@@ -130,3 +130,34 @@ def test_nan_input_raises():
         ALLOC.allocate(math.nan, 0.0, 0.0, 0.0)
     with pytest.raises(ValueError):
         ALLOC.allocate(MG, 0.0, math.nan, 0.0)
+
+
+# ------------------------------------------------------------------ airmode (MC_AIRMODE, docs/design.md §8)
+AIR = Allocator(AF.arm_length, AF.thrust_coeff, AF.drag_coeff, AF.omega_min, AF.omega_max, airmode=True)
+T_MAX = 4 * AF.thrust_coeff * AF.omega_max ** 2
+
+
+@pytest.mark.parametrize("thrust_frac", [0.02, 0.98])
+def test_airmode_keeps_the_roll_torque_that_clipping_loses_near_a_thrust_limit(thrust_frac):
+    # Given a roll torque that needs a rotor below 0 (low thrust) or above its maximum (high thrust)
+    T = thrust_frac * T_MAX
+    tx = 0.5 * AF.arm_length * AF.thrust_coeff * AF.omega_max ** 2  # half of one rotor's range, differential
+    plain, air = ALLOC.allocate(T, tx, 0.0, 0.0), AIR.allocate(T, tx, 0.0, 0.0)
+    # Then clipping loses roll torque, airmode keeps all of it and moves the thrust instead
+    assert plain.saturated and plain.torque[0] < 0.9 * tx
+    assert air.saturated and air.torque[0] == pytest.approx(tx, rel=1e-9)
+    assert (air.thrust > T) if thrust_frac < 0.5 else (air.thrust < T)
+    assert all(AF.omega_min - 1e-9 <= w <= AF.omega_max + 1e-9 for w in air.omega)
+
+
+def test_airmode_changes_nothing_that_fits():
+    a, b = ALLOC.allocate(0.5 * T_MAX, 0.01, -0.01, 0.001), AIR.allocate(0.5 * T_MAX, 0.01, -0.01, 0.001)
+    assert a == b and not b.saturated
+
+
+def test_airmode_centres_a_roll_and_pitch_demand_wider_than_the_rotor_range():
+    # A demand no thrust can serve: the collective goes to the middle, roll and pitch shrink alike
+    big = 4.0 * AF.arm_length * AF.thrust_coeff * AF.omega_max ** 2
+    a = AIR.allocate(0.05 * T_MAX, big, big, 0.0)
+    assert a.saturated and a.thrust == pytest.approx(0.5 * T_MAX, rel=1e-9)
+    assert a.torque[0] == pytest.approx(a.torque[1], rel=1e-9) and a.torque[0] > 0.0
