@@ -195,12 +195,47 @@ def _failure_maps(table: pa.Table, keys: Sequence[str], out: Path) -> Path | Non
     return path
 
 
+def _win_rates(p: dict | None, out: Path) -> Path | None:
+    """The first group's paired win rate against each other group, per stratum of each varied
+    factor (:mod:`fxt_offboard.campaign.paired`), with its interval; None without strata."""
+    if not p or not p["pairs"]:
+        return None
+    first = p["pairs"][0]["a"]
+    mine = [q for q in p["pairs"] if q["a"] == first]
+    names = [n for n, rows in mine[0]["strata"].items() if len(rows) >= 2]
+    if not names:
+        return None
+    cols = min(4, len(names))
+    rows_n = (len(names) + cols - 1) // cols
+    fig = agg_figure((4.2 * cols, 3.3 * rows_n))
+    axs = fig.subplots(rows_n, cols, squeeze=False)
+    for ax, name in zip(axs.flat, names):
+        for q in mine:
+            st = q["strata"][name]
+            x = [0.5 * (r["low"] + r["high"]) for r in st]
+            y = [r["win_rate"] for r in st]
+            lo = [r["win_rate"] - r["win_ci"][0] if r["win_ci"][0] is not None else 0.0 for r in st]
+            hi = [r["win_ci"][1] - r["win_rate"] if r["win_ci"][1] is not None else 0.0 for r in st]
+            ax.errorbar(x, y, yerr=[lo, hi], fmt="o-", capsize=3, label=f"vs {q['b']}")
+        ax.axhline(0.5, color="0.5", lw=0.8, ls="--")
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_xlabel(".".join(name.split(".")[-2:]), fontsize=8)
+        ax.set_ylabel(f"{first} wins", fontsize=8)
+    for ax in list(axs.flat)[len(names):]:
+        ax.set_visible(False)
+    axs.flat[0].legend(fontsize=7)
+    fig.tight_layout()
+    path = out / "win_rate_by_factor.png"
+    fig.savefig(path, dpi=110)
+    return path
+
+
 def campaign_plots(table: pa.Table, keys: Sequence[str], out: Path,
-                   bounds: dict[str, float | None] | None = None) -> list[Path]:
+                   bounds: dict[str, float | None] | None = None, paired: dict | None = None) -> list[Path]:
     """Every figure this table supports; ``keys``: the columns the campaign varied; ``bounds``: the
-    fixed-time bound to draw per profile."""
+    fixed-time bound to draw per profile; ``paired``: the summary's paired comparisons."""
     paths = [_box(table, out), *_vs_keys(table, keys, out)]
-    for p in (_settling(table, keys, out, bounds or {}), _failure_maps(table, keys, out)):
+    for p in (_settling(table, keys, out, bounds or {}), _failure_maps(table, keys, out), _win_rates(paired, out)):
         if p is not None:
             paths.append(p)
     return paths

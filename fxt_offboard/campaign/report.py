@@ -62,10 +62,11 @@ def campaign_report(camp: Campaign, out: Path, command: str | None = None) -> li
     written."""
     out = Path(out)
     table = read_runs(out)
-    summary = write_summary(table, out, f"Campaign {camp.name}")
+    varied = varied_columns(camp, table)
+    summary = write_summary(table, out, f"Campaign {camp.name}", varied)
     afx = any(c.lower() == "afxtdobc" for c in camp.controllers)
     bounds = {p: position_fxt_bound(p) if afx else None for p in camp.profiles}
-    plots = campaign_plots(table, varied_columns(camp, table), out, bounds)
+    plots = campaign_plots(table, varied, out, bounds, summary.get("paired"))
     text = _command_text(camp, command or f"fxt campaign {camp.source}")
     (out / "command.txt").write_text(text)
     index = write_page(out, title=f"Campaign {camp.name}",

@@ -24,7 +24,7 @@ import pyarrow as pa
 from fxt_offboard.analysis.outcome import FLOWN, REFUSED, Outcome
 from fxt_offboard.campaign.spec import RunSpec
 
-__all__ = ["row_of", "flat_metrics", "AXES", "flown_mask"]
+__all__ = ["row_of", "flat_metrics", "AXES", "flown_mask", "column"]
 
 AXES = ("x", "y", "z", "yaw")
 _SKIP = ("controller", "profile", "params", "timing", "steps", "run")
@@ -111,3 +111,10 @@ def row_of(spec: RunSpec, metrics: Mapping[str, Any] | None, outcome: Outcome | 
 def flown_mask(table: pa.Table) -> np.ndarray:
     """True for the rows of runs that were flown (outcome ``flown``)."""
     return np.array([o == FLOWN for o in table.column("outcome").to_pylist()], dtype=bool)
+
+
+def column(table: pa.Table, name: str) -> np.ndarray:
+    """A column as a float array (NaN for nulls); all NaN when the table lacks it."""
+    if name not in table.column_names:
+        return np.full(table.num_rows, math.nan)
+    return np.array([math.nan if v is None else float(v) for v in table.column(name).to_pylist()])

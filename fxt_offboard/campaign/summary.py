@@ -6,7 +6,6 @@ diverged, refused: :mod:`fxt_offboard.analysis.outcome`), and the rotor saturati
 from __future__ import annotations
 
 import json
-import math
 import os
 from collections.abc import Sequence
 from pathlib import Path
@@ -17,6 +16,8 @@ import pyarrow as pa
 
 from fxt_offboard.analysis.outcome import DIVERGED, FLOWN, LOST, REFUSED
 from fxt_offboard.base.text import COLUMNS, fit_lines
+from fxt_offboard.campaign.paired import losses, pair_rows, paired, strata_markdown
+from fxt_offboard.campaign.rows import column
 
 __all__ = ["summarize", "write_summary", "summary_rows", "terminal_text", "SUMMARY_METRICS", "column", "LEGEND"]
 
@@ -30,13 +31,6 @@ SUMMARY_METRICS = ("rmse_window_x", "rmse_window_y", "rmse_window_z", "rmse_wind
                    "rmse_z", "settling_s_x", "settling_s_z", "overshoot_pct_x", "effort_saturation_frac")
 
 
-def column(table: pa.Table, name: str) -> np.ndarray:
-    """A column as a float array (NaN for nulls); all NaN when the table lacks it."""
-    if name not in table.column_names:
-        return np.full(table.num_rows, math.nan)
-    return np.array([math.nan if v is None else float(v) for v in table.column(name).to_pylist()])
-
-
 def _stats(x: np.ndarray) -> dict[str, float | None]:
     x = x[np.isfinite(x)]
     if x.size == 0:
@@ -45,9 +39,11 @@ def _stats(x: np.ndarray) -> dict[str, float | None]:
     return {"median": float(med), "p5": float(p5), "p95": float(p95), "n": int(x.size)}
 
 
-def summarize(table: pa.Table, metrics: Sequence[str] = SUMMARY_METRICS) -> dict[str, Any]:
+def summarize(table: pa.Table, metrics: Sequence[str] = SUMMARY_METRICS, factors: Sequence[str] = ()) -> dict[str, Any]:
     """``{"groups": [{controller, profile, runs, outcomes: {kind: count}, failure_rate, saturation_mean,
-    <metric>: stats}]}``; the metrics over the runs flown, ``failure_rate`` the fraction that was not."""
+    <metric>: stats}], "paired": ...}``; the metrics over the runs flown, ``failure_rate`` the fraction
+    that was not, ``paired`` the scenario-by-scenario comparisons of :mod:`fxt_offboard.campaign.paired`
+    (strata over ``factors``, the varied columns)."""
     ctrl = table.column("controller").to_pylist()
     prof = table.column("profile").to_pylist()
     kinds = np.array(table.column("outcome").to_pylist(), dtype=object)
@@ -61,12 +57,19 @@ def summarize(table: pa.Table, metrics: Sequence[str] = SUMMARY_METRICS) -> dict
         g: dict[str, Any] = {"controller": key[0], "profile": key[1], "runs": int(sel.sum()),
                              "outcomes": {k: int((kinds[sel] == k).sum()) for k in (FLOWN, LOST, DIVERGED, REFUSED)},
                              "failure_rate": float(div[sel].mean()) if sel.any() else None,
-                             "saturation_mean": float(np.nanmean(sat[ok])) if ok.any() else None}
+                             "saturation_mean": float(np.nanmean(sat[ok])) if np.isfinite(sat[ok]).any() else None}
         for m in metrics:
             g[m] = _stats(cols[m][ok])
         groups.append(g)
-    return {"schema": "fxt-offboard/campaign-summary/2", "runs": table.num_rows, "groups": groups}
+    return {"schema": "fxt-offboard/campaign-summary/2", "runs": table.num_rows, "groups": groups,
+            "paired": paired(table, factors) if len(groups) > 1 else None}
 
+
+#: what the paired comparison's cells are
+_PAIRED_LEGEND = ("Paired: each scenario (the same draw and noise) flown by both; score: window position RMSE, a run "
+                  "not flown loses to any flown one; first wins: share of scenarios (a tie counts half); mean diff: "
+                  "over the scenarios both flew; [95 % bootstrap interval]; ranking: < only where the interval of "
+                  "the paired difference excludes 0, else ~.")
 
 #: the columns of a summary row before its metrics (controller, profile, runs, outcomes, saturation)
 _FIRST = 7
@@ -97,6 +100,16 @@ def markdown(summary: dict[str, Any], title: str) -> str:
     lines = [f"# {title}", "", f"{summary['runs']} runs. {LEGEND}", "",
              "| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
+    p = summary.get("paired")
+    if p:
+        ph, pr = pair_rows(p)
+        lines += ["", "## Paired comparisons", "", _PAIRED_LEGEND, "", f"Ranking: {p['ranking']}", "",
+                  "| " + " | ".join(ph) + " |", "|" + "---|" * len(ph)]
+        lines += ["| " + " | ".join(r) + " |" for r in pr]
+        lost = losses(p)
+        if lost:
+            lines += ["", "Where a law loses:", ""] + [f"- {x}" for x in lost]
+        lines += strata_markdown(p)
     return "\n".join(lines) + "\n"
 
 
@@ -126,13 +139,23 @@ def terminal_text(summary: dict[str, Any], title: str, width: int = COLUMNS) -> 
                 lines.append("  ".join([m.ljust(name_w), *(rows[i][_FIRST + j].ljust(col_w[i])
                                                            for i in range(start, end))]).rstrip())
             start = end
+    p = summary.get("paired")
+    if p:
+        ph, pr = pair_rows(p)
+        lines += ["", f"Paired, scenario by scenario: {p['ranking']}"]
+        w = [max(len(r[i]) for r in [ph, *pr]) for i in range(len(ph))]
+        lines += ["  ".join(c.ljust(w[i]) if i < 2 else c.rjust(w[i]) for i, c in enumerate(r)).rstrip()
+                  for r in [ph, *pr]]
+        lines += losses(p)
     lines += ["", LEGEND]
+    if p:
+        lines.append(_PAIRED_LEGEND)
     return fit_lines("\n".join(lines), width) + "\n"
 
 
-def write_summary(table: pa.Table, out: Path, title: str) -> dict[str, Any]:
+def write_summary(table: pa.Table, out: Path, title: str, factors: Sequence[str] = ()) -> dict[str, Any]:
     """``summary.json`` and ``summary.md`` into ``out`` (each written atomically)."""
-    s = summarize(table)
+    s = summarize(table, factors=factors)
     for name, text in (("summary.json", json.dumps(s, indent=1)), ("summary.md", markdown(s, title))):
         tmp = out / (name + ".part")
         tmp.write_text(text)
