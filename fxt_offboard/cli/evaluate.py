@@ -34,7 +34,15 @@ def add_parser(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     # the campaign engine (Dask, numba) is imported here, not with the CLI: every other command
     # would pay for it at start-up
-    from fxt_offboard.tuning.evaluate import Cell, evaluate_profiles, pairs, write_evaluation
+    from fxt_offboard.tuning.evaluate import (
+        Cell,
+        evaluate_profiles,
+        markdown,
+        paired_by_campaign,
+        pairs,
+        terminal_lines,
+        write_evaluation,
+    )
 
     if args.workers is not None and args.workers < 1:
         raise UserError(f"--workers: expected a number >= 1, got {args.workers}")
@@ -53,7 +61,9 @@ def run(args: argparse.Namespace) -> int:
 
     cells = evaluate_profiles(camps, args.profiles, ctrls, args.scheduler, args.workers,
                               progress=None if args.quiet else progress)
-    files = write_evaluation(cells, names, out)
-    say(files[1].read_text().rstrip("\n"))
+    by_camp = paired_by_campaign(cells, camps)
+    files = write_evaluation(cells, names, out, by_camp)
+    say(markdown(cells, names).rstrip("\n"))
+    say(terminal_lines(by_camp).rstrip("\n"))
     say(", ".join(str(p) for p in files))
     return 0

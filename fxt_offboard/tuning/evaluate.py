@@ -1,7 +1,9 @@
 """The held-out comparison (``fxt evaluate``, docs/tuning.md "Results"): profiles flown on test
 campaigns by the controllers, each scored with the tuning objective, on the campaign engine's Dask
-client. A profile named ``tuned-<controller>`` is flown by its controller only; any other profile
-by every controller asked for."""
+client, and compared scenario by scenario (:mod:`fxt_offboard.campaign.paired`: win rates and
+paired differences with their intervals, per stratum of each varied factor). A profile named
+``tuned-<controller>`` is flown by its controller only; any other profile by every controller
+asked for."""
 
 from __future__ import annotations
 
@@ -12,13 +14,19 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import pyarrow as pa
+
+from fxt_offboard.base.text import COLUMNS, fit_lines
+from fxt_offboard.campaign.paired import losses, pair_rows, paired, strata_markdown
+from fxt_offboard.campaign.report import varied_columns
 from fxt_offboard.campaign.runner import dask_client
 from fxt_offboard.campaign.spec import Campaign
 from fxt_offboard.control.controllers import CONTROLLERS
 from fxt_offboard.control.gains import load_profile, profile_path
 from fxt_offboard.tuning.objective import FAILURE_COST, RMSE_AXES, SAT_WEIGHT, Objective, score, submit
 
-__all__ = ["Cell", "evaluate_profiles", "write_evaluation", "markdown", "pairs"]
+__all__ = ["Cell", "evaluate_profiles", "write_evaluation", "markdown", "pairs", "paired_by_campaign",
+           "terminal_lines"]
 
 
 @dataclass(frozen=True)
@@ -29,6 +37,7 @@ class Cell:
     profile: str
     campaign: str
     objective: Objective
+    rows: tuple[dict, ...] = ()  # the campaign rows of its runs
 
 
 def pairs(profiles: Sequence[str], controllers: Sequence[str]) -> list[tuple[str, str, str]]:
@@ -56,7 +65,8 @@ def evaluate_profiles(campaigns: Sequence[Campaign], profiles: Sequence[str], co
         jobs = [(camp, c, name, submit(client, camp, c, ref)) for camp in campaigns for c, ref, name in todo]
         cells = []
         for camp, c, name, fs in jobs:
-            cells.append(Cell(c, name, camp.name, score(fs)[0]))
+            obj, rows = score(fs)
+            cells.append(Cell(c, name, camp.name, obj, tuple(rows)))
             if progress is not None:
                 progress(len(cells), len(jobs), cells[-1])
         return cells
@@ -93,14 +103,61 @@ def markdown(cells: Sequence[Cell], campaigns: Sequence[str]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_evaluation(cells: Sequence[Cell], campaigns: Sequence[str], out: Path) -> list[Path]:
-    """``evaluation.json`` and ``evaluation.md`` into ``out`` (atomically)."""
-    data = {"schema": "fxt-offboard/evaluation/1", "campaigns": list(campaigns),
+def paired_by_campaign(cells: Sequence[Cell], campaigns: Sequence[Campaign]) -> dict[str, dict | None]:
+    """Each campaign's paired comparisons of its cells (every controller and profile), strata over
+    the factors the campaign varies; None for a campaign with fewer than two cells."""
+    out: dict[str, dict | None] = {}
+    for camp in campaigns:
+        mine = [c for c in cells if c.campaign == camp.name and c.rows]
+        if len(mine) < 2:
+            out[camp.name] = None
+            continue
+        rows = [{**r, "profile": c.profile} for c in mine for r in c.rows]  # (the profile by its name)
+        keys = list(dict.fromkeys(k for r in rows for k in r))
+        table = pa.Table.from_pylist([{k: r.get(k) for k in keys} for r in rows])
+        out[camp.name] = paired(table, varied_columns(camp, table))
+    return out
+
+
+def _paired_markdown(by_camp: dict[str, dict | None]) -> list[str]:
+    lines: list[str] = []
+    for name, p in by_camp.items():
+        if not p:
+            continue
+        ph, pr = pair_rows(p)
+        lines += ["", f"Paired on {name}, scenario by scenario (score: window position RMSE; a run not flown loses "
+                  "to any flown one; [95 % bootstrap interval]):", "", f"Ranking: {p['ranking']}", "",
+                  "| " + " | ".join(ph) + " |", "|" + "---|" * len(ph)]
+        lines += ["| " + " | ".join(r) + " |" for r in pr]
+        lost = losses(p)
+        if lost:
+            lines += ["", "Where a law loses:", ""] + [f"- {x}" for x in lost]
+        lines += strata_markdown(p)
+    return lines
+
+
+def terminal_lines(by_camp: dict[str, dict | None], width: int = COLUMNS) -> str:
+    """The paired verdicts for a terminal: each campaign's ranking and where a law loses, within
+    ``width`` (the tables are in evaluation.md)."""
+    lines = []
+    for name, p in by_camp.items():
+        if p:
+            lines.append(f"paired on {name}: {p['ranking']} (< only where the 95 % interval excludes 0)")
+            lines += [f"  {x}" for x in losses(p)]
+    return fit_lines("\n".join(lines), width) + "\n" if lines else ""
+
+
+def write_evaluation(cells: Sequence[Cell], campaigns: Sequence[str], out: Path,
+                     by_camp: dict[str, dict | None] | None = None) -> list[Path]:
+    """``evaluation.json`` and ``evaluation.md`` into ``out`` (atomically); ``by_camp``: the paired
+    comparisons of :func:`paired_by_campaign`."""
+    data = {"schema": "fxt-offboard/evaluation/2", "campaigns": list(campaigns),
             "cells": [{"controller": c.controller, "profile": c.profile, "campaign": c.campaign,
-                       **c.objective.as_dict()} for c in cells]}
+                       **c.objective.as_dict()} for c in cells], "paired": by_camp or {}}
     written = []
     Path(out).mkdir(parents=True, exist_ok=True)
-    for name, text in (("evaluation.json", json.dumps(data, indent=1)), ("evaluation.md", markdown(cells, campaigns))):
+    md = markdown(cells, campaigns) + "".join(ln + "\n" for ln in _paired_markdown(by_camp or {}))
+    for name, text in (("evaluation.json", json.dumps(data, indent=1)), ("evaluation.md", md)):
         tmp = Path(out) / (name + ".part")
         tmp.write_text(text)
         os.replace(tmp, Path(out) / name)

@@ -85,6 +85,11 @@ def test_a_tiny_study_end_to_end_writes_a_profile_that_loads_and_flies_its_recor
     got = {(c["controller"], c["profile"]): c["value"] for c in cells}
     assert got == {("bc", "recommended"): start.value, ("bc", "tuned-bc"): tuned.value}
     assert "| bc | tuned-bc |" in r.stdout
+    # and the two are compared scenario by scenario, with intervals
+    (q,) = json.loads((tmp_path / "ev" / "evaluation.json").read_text())["paired"]["tiny"]["pairs"]
+    assert (q["a"], q["b"], q["n"]) == ("bc/recommended", "bc/tuned-bc", start.runs)
+    assert q["win_ci"][0] <= q["win_rate"] <= q["win_ci"][1] and q["diff_ci"][0] <= q["mean_diff"] <= q["diff_ci"][1]
+    assert "paired on tiny: bc/" in r.stdout and "Paired on tiny" in (tmp_path / "ev" / "evaluation.md").read_text()
     # with a progress line per profile scored (-q: none)
     assert [ln.split(":")[0] for ln in r.stderr.splitlines() if "objective" in ln] == ["1/2", "2/2"], r.stderr
     # When the finished study is asked again, with a validation campaign of other draws
