@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from fxt_offboard.campaign.rows import column, flown_mask
+from fxt_offboard.campaign.rows import column, flown_mask, group_masks
 
 __all__ = ["paired", "scores", "ranking_line", "pair_rows", "losses", "strata_markdown", "N_BOOT", "CONFIDENCE",
            "SCORE"]
@@ -44,14 +44,6 @@ def scores(table: pa.Table) -> np.ndarray:
     s = np.sqrt(sum(column(table, f"rmse_window_{a}") ** 2 for a in ("x", "y", "z")))
     s[~flown_mask(table) | ~np.isfinite(s)] = math.inf
     return s
-
-
-def _groups(table: pa.Table) -> list[tuple[str, np.ndarray]]:
-    ctrl = table.column("controller").to_pylist()
-    prof = table.column("profile").to_pylist()
-    multi = len(set(prof)) > 1
-    keys = list(dict.fromkeys(zip(ctrl, prof)))
-    return [(f"{c}/{p}" if multi else c, np.array([(a, b) == (c, p) for a, b in zip(ctrl, prof)])) for c, p in keys]
 
 
 def _by_scenario(values: np.ndarray, sel: np.ndarray, scen: np.ndarray, n_scen: int) -> np.ndarray:
@@ -135,8 +127,8 @@ def paired(table: pa.Table, factors: Sequence[str] = (), seed: int = 0) -> dict[
     scen = np.array(table.column("scenario").to_pylist(), dtype=np.int64)
     n_scen = int(scen.max()) + 1 if scen.size else 0
     s = scores(table)
-    groups = [(name, _by_scenario(s, sel, scen, n_scen)) for name, sel in _groups(table)]
-    first = _groups(table)[0][1] if groups else np.zeros(0, dtype=bool)
+    groups = [(name, _by_scenario(s, sel, scen, n_scen)) for name, sel in group_masks(table)]
+    first = group_masks(table)[0][1] if groups else np.zeros(0, dtype=bool)
     fac = {f: _by_scenario(column(table, f), first, scen, n_scen) for f in factors}
     pairs = []
     for i, (a, sa) in enumerate(groups):

@@ -13,7 +13,7 @@ import numpy as np
 import pyarrow as pa
 
 from fxt_offboard.analysis.figure import agg_figure
-from fxt_offboard.campaign.rows import flown_mask
+from fxt_offboard.campaign.rows import flown_mask, group_masks
 from fxt_offboard.campaign.summary import column
 
 __all__ = ["campaign_plots"]
@@ -21,23 +21,12 @@ __all__ = ["campaign_plots"]
 _AXES = ("x", "y", "z", "yaw")
 
 
-def _groups(table: pa.Table) -> list[tuple[str, np.ndarray]]:
-    ctrl = table.column("controller").to_pylist()
-    prof = table.column("profile").to_pylist()
-    multi = len(set(prof)) > 1
-    out = []
-    for key in dict.fromkeys(zip(ctrl, prof)):
-        sel = np.array([(c, p) == key for c, p in zip(ctrl, prof)])
-        out.append((f"{key[0]}/{key[1]}" if multi else key[0], sel))
-    return out
-
-
 def _ok(table: pa.Table) -> np.ndarray:
     return flown_mask(table)
 
 
 def _box(table: pa.Table, out: Path) -> Path:
-    groups, ok = _groups(table), _ok(table)
+    groups, ok = group_masks(table), _ok(table)
     fig = agg_figure((14, 4))
     axs = fig.subplots(1, 4)
     for ax, a in zip(axs, _AXES):
@@ -86,7 +75,7 @@ def _cases(table: pa.Table, keys: Sequence[str], x: np.ndarray) -> list[tuple[st
 
 
 def _vs_keys(table: pa.Table, keys: Sequence[str], out: Path) -> list[Path]:
-    groups, ok, y = _groups(table), _ok(table), _pos_rmse(table)
+    groups, ok, y = group_masks(table), _ok(table), _pos_rmse(table)
     paths = []
     for key in keys:
         x = column(table, key)
@@ -179,7 +168,7 @@ def _failure_maps(table: pa.Table, keys: Sequence[str], out: Path) -> Path | Non
         return None
     kx, ky = num[0], num[1]
     x, y = column(table, kx), column(table, ky)
-    groups = _groups(table)
+    groups = group_masks(table)
     fig = agg_figure((3.5 * len(groups), 3.5))
     axs = fig.subplots(1, len(groups), squeeze=False)
     for ax, (name, sel) in zip(axs[0], groups):

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -24,7 +25,7 @@ import pyarrow as pa
 from fxt_offboard.analysis.outcome import FLOWN, REFUSED, Outcome
 from fxt_offboard.campaign.spec import RunSpec
 
-__all__ = ["row_of", "flat_metrics", "AXES", "flown_mask", "column"]
+__all__ = ["row_of", "flat_metrics", "AXES", "flown_mask", "column", "group_masks", "profile_label"]
 
 AXES = ("x", "y", "z", "yaw")
 _SKIP = ("controller", "profile", "params", "timing", "steps", "run")
@@ -118,3 +119,21 @@ def column(table: pa.Table, name: str) -> np.ndarray:
     if name not in table.column_names:
         return np.full(table.num_rows, math.nan)
     return np.array([math.nan if v is None else float(v) for v in table.column(name).to_pylist()])
+
+
+def profile_label(p: str) -> str:
+    """A profile as tables name it: a bundled name, or a file's stem."""
+    return Path(p).stem if p.endswith(".toml") else p
+
+
+def group_masks(table: pa.Table) -> list[tuple[str, np.ndarray]]:
+    """(label, row mask) of each controller and profile, in table order; the label is the
+    controller, with ``/profile`` when the table has several profiles."""
+    ctrl = table.column("controller").to_pylist()
+    prof = table.column("profile").to_pylist()
+    multi = len(set(prof)) > 1
+    out = []
+    for key in dict.fromkeys(zip(ctrl, prof)):
+        sel = np.array([(c, p) == key for c, p in zip(ctrl, prof)])
+        out.append((f"{key[0]}/{profile_label(key[1])}" if multi else key[0], sel))
+    return out

@@ -31,7 +31,7 @@ from dask.distributed import Client, Future, LocalCluster, as_completed
 from fxt_offboard.analysis.batch import Run, fly_batch
 from fxt_offboard.base.config import ConfigError
 from fxt_offboard.campaign import worker_setup
-from fxt_offboard.campaign.rows import row_of
+from fxt_offboard.campaign.rows import profile_label, row_of
 from fxt_offboard.campaign.spec import Campaign, RunSpec, batches, expand
 from fxt_offboard.control.gains import load_profile
 from fxt_offboard.mission import load_mission
@@ -72,7 +72,7 @@ def fly_specs(camp: Campaign, specs: list[RunSpec]) -> list[dict]:
     runs, ok, rows = [], [], {}
     for s in specs:
         try:
-            runs.append(Run(mission, s.controller, profiles[s.profile], profile_name=_profile_label(s.profile),
+            runs.append(Run(mission, s.controller, profiles[s.profile], profile_name=profile_label(s.profile),
                             tags={"run": s.index}).varied(s.overrides))
             ok.append(s)
         except (ConfigError, ValueError) as exc:
@@ -82,10 +82,6 @@ def fly_specs(camp: Campaign, specs: list[RunSpec]) -> list[dict]:
         for s, r in zip(ok, res):
             rows[s.index] = row_of(s, r.metrics, r.outcome, r.flown_s, r.invalid_ticks)
     return [rows[s.index] for s in specs]
-
-
-def _profile_label(p: str) -> str:
-    return Path(p).stem if p.endswith(".toml") else p
 
 
 def _write_atomic(table: pa.Table, path: Path) -> None:

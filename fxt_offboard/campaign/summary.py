@@ -17,7 +17,7 @@ import pyarrow as pa
 from fxt_offboard.analysis.outcome import DIVERGED, FLOWN, LOST, REFUSED
 from fxt_offboard.base.text import COLUMNS, fit_lines
 from fxt_offboard.campaign.paired import losses, pair_rows, paired, strata_markdown
-from fxt_offboard.campaign.rows import column
+from fxt_offboard.campaign.rows import column, profile_label
 
 __all__ = ["summarize", "write_summary", "summary_rows", "terminal_text", "SUMMARY_METRICS", "column", "LEGEND"]
 
@@ -89,8 +89,8 @@ def summary_rows(summary: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
     rows = []
     for g in summary["groups"]:
         sat, oc = g["saturation_mean"], g["outcomes"]
-        rows.append([g["controller"], g["profile"], str(g["runs"]), str(oc[LOST]), str(oc[DIVERGED]), str(oc[REFUSED]),
-                     "-" if sat is None else f"{100 * sat:.2f} %", *(_cell(g[m]) for m in ms)])
+        rows.append([g["controller"], profile_label(g["profile"]), str(g["runs"]), str(oc[LOST]), str(oc[DIVERGED]),
+                     str(oc[REFUSED]), "-" if sat is None else f"{100 * sat:.2f} %", *(_cell(g[m]) for m in ms)])
     return header, rows
 
 
