@@ -7,7 +7,9 @@ two groups are compared scenario by scenario:
 - the score of a run is its disturbance-window position RMSE, ``sqrt(x² + y² + z²)`` of
   ``rmse_window_x/y/z`` [m]; a run that was not flown (lost control, diverged, refused) scores
   worse than any flown run, and two such runs tie;
-- ``win_rate``: the share of scenarios where the first group scores lower (a tie counts half);
+- ``win_rate``: the share of scenarios where the first group scores lower; a tie, scores within
+  :data:`TIE_REL` of each other (or two runs not flown), counts half, so that two laws that differ
+  by micrometres do not read as one winning two draws in three;
 - ``mean_diff``: the mean of the first's score minus the second's over the scenarios both flew;
 - each with a percentile-bootstrap 95 % interval over the scenarios (:data:`N_BOOT` resamples,
   seeded: the same table gives the same intervals);
@@ -31,10 +33,11 @@ import pyarrow as pa
 from fxt_offboard.campaign.rows import column, flown_mask, group_masks
 
 __all__ = ["paired", "scores", "ranking_line", "pair_rows", "losses", "strata_markdown", "N_BOOT", "CONFIDENCE",
-           "SCORE"]
+           "SCORE", "TIE_REL"]
 
 N_BOOT = 2000
 CONFIDENCE = 0.95
+TIE_REL = 0.02  # scores within 2 % of each other tie
 SCORE = "window position RMSE [m]"
 _BINS = 3
 
@@ -63,7 +66,9 @@ def _interval(x: np.ndarray, rng: np.random.Generator) -> tuple[float | None, fl
 
 
 def _wins(sa: np.ndarray, sb: np.ndarray) -> np.ndarray:
-    return (sa < sb) + 0.5 * (sa == sb)
+    with np.errstate(invalid="ignore"):
+        tie = (sa == sb) | (np.abs(sa - sb) <= TIE_REL * np.minimum(sa, sb))
+    return np.where(tie, 0.5, (sa < sb).astype(float))
 
 
 def _strata(x: np.ndarray) -> list[tuple[float, float, np.ndarray]]:

@@ -67,7 +67,8 @@ def summarize(table: pa.Table, metrics: Sequence[str] = SUMMARY_METRICS, factors
 
 #: what the paired comparison's cells are
 _PAIRED_LEGEND = ("Paired: each scenario (the same draw and noise) flown by both; score: window position RMSE, a run "
-                  "not flown loses to any flown one; first wins: share of scenarios (a tie counts half); mean diff: "
+                  "not flown loses to any flown one; first wins: share of scenarios (a tie, within 2 %, counts half); "
+                  "mean diff: "
                   "over the scenarios both flew; [95 % bootstrap interval]; ranking: < only where the interval of "
                   "the paired difference excludes 0, else ~.")
 

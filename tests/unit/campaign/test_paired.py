@@ -76,3 +76,11 @@ def test_the_intervals_are_reproducible():
     rng = np.random.default_rng(1)
     a, b = rng.uniform(0, 1, 50), rng.uniform(0, 1, 50)
     assert paired(_table(a, b)) == paired(_table(a, b))
+
+
+def test_scores_within_two_percent_tie():
+    b = np.full(40, 0.1)
+    q = paired(_table(b * 0.99, b))["pairs"][0]  # 1 % lower in every draw: a tie, not a sweep
+    assert q["win_rate"] == 0.5 and q["mean_diff"] == pytest.approx(-0.001)
+    q = paired(_table(b * 0.97, b))["pairs"][0]
+    assert q["win_rate"] == 1.0
