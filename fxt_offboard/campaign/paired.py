@@ -17,7 +17,8 @@ two groups are compared scenario by scenario:
   themselves when it has three or fewer).
 
 The ranking orders the groups by median score and writes ``<`` between neighbours only where the
-interval of their paired mean difference excludes 0, ``~`` where it does not.
+interval of their paired mean difference excludes 0 and that of the win rate excludes 50 % (both
+on the same side), ``~`` where either does not.
 """
 
 from __future__ import annotations
@@ -110,18 +111,24 @@ def _pair(sa: np.ndarray, sb: np.ndarray, factors: dict[str, np.ndarray], rng: n
 
 
 def ranking_line(medians: dict[str, float], pairs: Sequence[dict[str, Any]]) -> str:
-    """The groups by median score, ``<`` between neighbours whose paired difference's interval
-    excludes 0 (the first better), ``~`` where it includes 0."""
+    """The groups by median score, ``<`` between neighbours where the first is better by both
+    intervals (the paired difference's below 0, the win rate's above 50 %), ``~`` elsewhere."""
     order = sorted(medians, key=lambda g: (medians[g], g))
-    diff = {(p["a"], p["b"]): p["diff_ci"] for p in pairs}
+    by = {(p["a"], p["b"]): p for p in pairs}
+
+    def better(a: str, b: str) -> bool:
+        p, flip = (by[(a, b)], False) if (a, b) in by else (by.get((b, a)), True)
+        if p is None:
+            return False
+        d_lo, d_hi = p["diff_ci"]
+        w_lo, w_hi = p.get("win_ci", [None, None])
+        if flip:  # b against a: a is better where b's difference is above 0 and its win rate below 50 %
+            return d_lo is not None and d_lo > 0.0 and (w_hi is None or w_hi < 0.5)
+        return d_hi is not None and d_hi < 0.0 and (w_lo is None or w_lo > 0.5)
+
     parts = [order[0]] if order else []
     for a, b in itertools.pairwise(order):
-        ci = diff.get((a, b))
-        if ci is None:
-            lo_hi = diff.get((b, a))
-            ci = None if lo_hi is None else [None if v is None else -v for v in reversed(lo_hi)]
-        sure = ci is not None and ci[1] is not None and ci[1] < 0.0
-        parts += ["<" if sure else "~", b]
+        parts += ["<" if better(a, b) else "~", b]
     return " ".join(parts)
 
 

@@ -68,9 +68,8 @@ def summarize(table: pa.Table, metrics: Sequence[str] = SUMMARY_METRICS, factors
 #: what the paired comparison's cells are
 _PAIRED_LEGEND = ("Paired: each scenario (the same draw and noise) flown by both; score: window position RMSE, a run "
                   "not flown loses to any flown one; first wins: share of scenarios (a tie, within 2 %, counts half); "
-                  "mean diff: "
-                  "over the scenarios both flew; [95 % bootstrap interval]; ranking: < only where the interval of "
-                  "the paired difference excludes 0, else ~.")
+                  "mean diff: over the scenarios both flew; [95 % bootstrap interval]; ranking: < only where the "
+                  "difference's interval excludes 0 and the win rate's excludes 50 %, else ~.")
 
 #: the columns of a summary row before its metrics (controller, profile, runs, outcomes, saturation)
 _FIRST = 7

@@ -65,11 +65,17 @@ def test_the_strata_show_where_the_overall_winner_loses():
 
 
 def test_the_ranking_line_states_only_what_the_intervals_support():
-    pairs = [{"a": "x", "b": "y", "diff_ci": [-0.2, -0.1]}, {"a": "x", "b": "z", "diff_ci": [-0.3, -0.2]},
-             {"a": "y", "b": "z", "diff_ci": [-0.05, 0.02]}]
+    pairs = [{"a": "x", "b": "y", "diff_ci": [-0.2, -0.1], "win_ci": [0.7, 0.8]},
+             {"a": "x", "b": "z", "diff_ci": [-0.3, -0.2], "win_ci": [0.8, 0.9]},
+             {"a": "y", "b": "z", "diff_ci": [-0.05, 0.02], "win_ci": [0.5, 0.6]}]
     assert ranking_line({"x": 0.1, "y": 0.2, "z": 0.3}, pairs) == "x < y ~ z"
-    # neighbours the other way round in the table: the interval is read with its sign flipped
+    # neighbours the other way round in the table: read from the second's side
     assert ranking_line({"y": 0.1, "x": 0.2}, pairs[:1]) == "y ~ x"
+    assert ranking_line({"y": 0.1, "x": 0.2}, [{"a": "x", "b": "y", "diff_ci": [0.1, 0.2], "win_ci": [0.2, 0.3]}]) \
+        == "y < x"
+    # a difference the intervals call sure but the win rate cannot tell from a coin: not ranked
+    assert ranking_line({"x": 0.1, "y": 0.2}, [{"a": "x", "b": "y", "diff_ci": [-1e-6, -1e-7],
+                                                "win_ci": [0.5, 0.5]}]) == "x ~ y"
 
 
 def test_the_intervals_are_reproducible():
