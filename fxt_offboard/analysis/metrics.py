@@ -27,6 +27,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from fxt_offboard.analysis.bounds import airframe_thrust_limits, min_step_time, raw_step
 from fxt_offboard.base.rotations import wrap_pi
 from fxt_offboard.sim.flightlog import FlightLog
 
@@ -230,7 +231,7 @@ def _steps(flog: FlightLog, e: np.ndarray, step_times: Sequence[float], band: fl
         axes: dict[str, dict] = {}
         if i0 == 0 or i1 - i0 < 2:
             log.debug("step at %.3f s: not inside the log, skipped", ts)
-            out.append({"t": ts, "axes": {a: _empty_axis(None) for a in AXES}})
+            out.append({"t": ts, "axes": {a: _empty_axis(None) for a in AXES}, "pos": None})
             continue
         size = ref[i1 - 1] - ref[i0 - 1]
         size[3] = float(wrap_pi(size[3]))
@@ -252,8 +253,29 @@ def _steps(flog: FlightLog, e: np.ndarray, step_times: Sequence[float], band: fl
                 "settling_s": _f(t_cross - ts),
                 "settled": bool(settled),
             }
-        out.append({"t": ts, "axes": axes})
+        out.append({"t": ts, "axes": axes, "pos": _pos_step(flog, ref, i0, i1, ts, band, band_abs)})
     return out
+
+
+def _pos_step(flog: FlightLog, ref: np.ndarray, i0: int, i1: int, ts: float, band: float,
+              band_abs: float | None) -> dict | None:
+    """The position step as a whole (:mod:`fxt_offboard.analysis.bounds`, docs/design.md §13.7):
+    its size, the airframe's minimum time, the raw-error settling and overshoot, and their ratio."""
+    d = ref[i1 - 1, :3] - ref[i0 - 1, :3]
+    size = float(np.linalg.norm(d))
+    if not math.isfinite(size) or size < MIN_STEP:
+        return None
+    m = flog.meta
+    g = m.extra.get("gravity")  # (a record that does not say its gravity gets no bound)
+    t_min = None
+    if g is not None and m.hover_omega > 0.0:
+        t_lo, t_hi = airframe_thrust_limits(m.mass, float(g), m.hover_omega, m.omega_min, m.omega_max)
+        t_min = min_step_time(d, m.mass, float(g), t_lo, t_hi)
+    level = band * size if band_abs is None else band_abs
+    t_settle, settled, over = raw_step(flog.t[i0:i1], flog.pos[i0:i1], ref[i1 - 1, :3], d, ts, level)
+    return {"size_m": size, "t_min_s": _f(t_min), "settling_raw_s": _f(t_settle), "settled_raw": settled,
+            "overshoot_raw_pct": _f(over),
+            "ratio": _f(t_settle / t_min) if settled and t_min else None}
 
 
 def _attitude(flog: FlightLog, t_from: float) -> dict:

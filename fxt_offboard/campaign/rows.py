@@ -9,7 +9,10 @@ empty), ``flown_s`` (the simulated time scored), ``invalid_ticks``; the metrics 
 ``effort_saturation_frac``, ...), per reference step aggregated over the steps (``settling_s_x``:
 the longest, ``overshoot_pct_x``: the largest, ``settled_x``: every step settled), and for the
 first step of the position as a whole (``step_size_pos``, the norm of its x, y, z sizes;
-``settling_s_pos``, the last axis to settle; ``overshoot_pct_pos``, the largest axis overshoot).
+``settling_s_pos``, the last axis to settle; ``overshoot_pct_pos``, the largest axis overshoot), and
+the same step on the raw 3-D error against the airframe's minimum time (``t_min_s_pos``,
+``settling_raw_s_pos``, ``settled_raw_pos``, ``overshoot_raw_pct_pos``, ``settling_ratio_pos``:
+docs/design.md §13.7).
 """
 
 from __future__ import annotations
@@ -74,6 +77,13 @@ def flat_metrics(m: Mapping[str, Any]) -> dict[str, Any]:
     out["settling_s_pos"] = (max(ax["settling_s"] for ax in first)
                              if first and all(ax.get("settling_s") is not None for ax in first) else None)
     out["overshoot_pct_pos"] = max((ax["overshoot_pct"] or 0.0 for ax in first), default=None)
+    # the same step on the raw 3-D error, against the airframe's minimum time (docs/design.md §13.7)
+    pos = (steps[0].get("pos") if steps else None) or {}
+    out["t_min_s_pos"] = _num(pos.get("t_min_s"))
+    out["settling_raw_s_pos"] = _num(pos.get("settling_raw_s"))
+    out["settled_raw_pos"] = bool(pos.get("settled_raw", False))
+    out["overshoot_raw_pct_pos"] = _num(pos.get("overshoot_raw_pct"))
+    out["settling_ratio_pos"] = _num(pos.get("ratio"))
     out["sim_time_s"] = _num((m.get("timing") or {}).get("sim_time_s"))
     return out
 
