@@ -41,6 +41,9 @@ def add_parser(sub) -> None:
     s.add_argument("--study", metavar="NAME", help="study name (default: CONTROLLER-CAMPAIGN)")
     s.add_argument("--sampler", choices=SAMPLERS, default="tpe", help="Optuna sampler")
     s.add_argument("--seed", type=int, default=0, metavar="S", help="sampler seed")
+    s.add_argument("--risk", choices=("mean", "cvar10"), default="mean",
+                   help="the objective: the mean run cost, or the mean of the worst 10 %% of the runs (a lost "
+                        "run among them counts as a failure); part of the study's identity")
     s.add_argument("--schema", type=Path, metavar="FILE", help="tunable-gain schema (default: the bundled one)")
     s.add_argument("--out", type=Path, metavar="DIR", help="output folder (default: tuning/CONTROLLER)")
     s.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler; default: an embedded LocalCluster")
@@ -81,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     if not camp.profiles or camp.profiles[0].lower() in CONTROLLERS:
         raise ConfigError(camp.source, "campaign.profiles", "a base profile", list(camp.profiles))
     cfg = TuneConfig(ctrl, load_schema(ctrl, args.schema), camp, args.trials, args.storage, args.study,
-                     args.sampler, args.seed, args.in_flight)
+                     args.sampler, args.seed, args.in_flight, args.risk)
     validation = load_campaign(args.validate) if args.validate else None
     from optuna.exceptions import StorageInternalError
     from sqlalchemy.exc import SQLAlchemyError

@@ -89,6 +89,11 @@ def markdown(cells: Sequence[Cell], campaigns: Sequence[str]) -> str:
             o = at.get((ctrl, prof, camp))
             cells_txt.append("-" if o is None else _fmt(o.value) + (f" ({o.failures})" if o.failures else ""))
         lines.append(f"| {ctrl} | {prof} | " + " | ".join(cells_txt) + " |")
+    lines += ["", "The same, as the mean of the worst 10 % of each cell's runs (the cvar10 risk of `fxt tune`):", "",
+              "| controller | profile | " + " | ".join(campaigns) + " |", "|---|---|" + "---|" * len(campaigns)]
+    for ctrl, prof in keys:
+        tail = [_fmt(o.cvar10) if (o := at.get((ctrl, prof, camp))) is not None else "-" for camp in campaigns]
+        lines.append(f"| {ctrl} | {prof} | " + " | ".join(tail) + " |")
     for camp in campaigns:
         lines += ["", f"Window RMSE on {camp}, mean over the runs flown to the end (x, y, z in mm, yaw in mrad; "
                   "mean: of the four), rotor saturation and failed runs:", "",

@@ -5,7 +5,10 @@ a trial's gains as ``profile.*`` keys), as batches of the campaign engine on a D
 Per run: the mean of the window RMSE of x, y, z (m) and yaw (rad) plus ``SAT_WEIGHT`` times the
 fraction of rotor samples at a rotor limit; a run that diverged, could not be flown or has no
 finite window RMSE costs ``FAILURE_COST`` (a run flown to the end keeps its own cost, even above it).
-The objective is the mean over the runs.
+The objective is the mean over the runs (risk ``mean``), or with risk ``cvar10`` the mean of the
+worst 10 % of them (the conditional value at risk at 90 %, at least one run): a profile is then
+judged by the scenarios it flies worst, a lost run among them costing ``FAILURE_COST``, so that a
+better mean cannot be bought with a worse tail (docs/tuning.md).
 """
 
 from __future__ import annotations
@@ -22,8 +25,8 @@ from fxt_offboard.analysis.outcome import FLOWN
 from fxt_offboard.campaign.runner import fly_specs, gathered
 from fxt_offboard.campaign.spec import Campaign, RunSpec, batches, expand
 
-__all__ = ["FAILURE_COST", "SAT_WEIGHT", "RMSE_AXES", "Objective", "run_cost", "run_failed", "objective",
-           "training_specs", "submit_specs", "submit", "score", "evaluate"]
+__all__ = ["FAILURE_COST", "SAT_WEIGHT", "RMSE_AXES", "RISKS", "Objective", "run_cost", "run_failed", "objective",
+           "training_specs", "submit_specs", "submit", "score", "evaluate", "cvar"]
 
 #: cost of a run that diverged or could not be flown (about 500 times a good run's)
 FAILURE_COST = 10.0
@@ -33,12 +36,16 @@ FAILURE_COST = 10.0
 SAT_WEIGHT = 0.5
 #: the window RMSE columns averaged per run
 RMSE_AXES = ("rmse_window_x", "rmse_window_y", "rmse_window_z", "rmse_window_yaw")
+#: what the objective's value is: the mean run cost, or the mean of the worst 10 % of the runs
+RISKS = ("mean", "cvar10")
+_TAIL = 0.10
 
 
 @dataclass(frozen=True)
 class Objective:
     """The objective over a set of runs and what it is made of: mean window RMSE per axis and of the
-    four (over the runs flown to the end), mean saturation fraction, failures."""
+    four (over the runs flown to the end), mean saturation fraction, failures; ``mean`` and
+    ``cvar10`` are both risks' values, ``value`` the one of ``risk``."""
 
     value: float
     runs: int
@@ -46,6 +53,9 @@ class Objective:
     rmse: float
     rmse_axes: dict[str, float]
     saturation: float
+    mean: float = math.nan
+    cvar10: float = math.nan
+    risk: str = "mean"
 
     def as_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -68,16 +78,26 @@ def run_cost(row: Mapping[str, Any]) -> float:
     return rmse + SAT_WEIGHT * (_finite(row, "effort_saturation_frac") or 0.0)
 
 
-def objective(rows: Sequence[Mapping[str, Any]]) -> Objective:
-    """The objective of a set of runs (their campaign rows)."""
+def cvar(costs: Sequence[float], tail: float = _TAIL) -> float:
+    """The mean of the worst ``tail`` share of ``costs`` (at least one)."""
+    worst = sorted(costs, reverse=True)[:max(1, math.ceil(tail * len(costs)))]
+    return sum(worst) / len(worst)
+
+
+def objective(rows: Sequence[Mapping[str, Any]], risk: str = "mean") -> Objective:
+    """The objective of a set of runs (their campaign rows) under ``risk`` (:data:`RISKS`)."""
     if not rows:
         raise ValueError("no runs to score")
+    if risk not in RISKS:
+        raise ValueError(f"risk {risk!r}: expected one of {list(RISKS)}")
     ok = [r for r in rows if not run_failed(r)]
-    value = sum(run_cost(r) for r in rows) / len(rows)
+    costs = [run_cost(r) for r in rows]
+    mean, tail = sum(costs) / len(costs), cvar(costs)
     axes = {k: (sum(_finite(r, k) or 0.0 for r in ok) / len(ok) if ok else math.nan) for k in RMSE_AXES}
     rmse = sum(axes.values()) / len(axes) if ok else math.nan
     sat = sum(_finite(r, "effort_saturation_frac") or 0.0 for r in ok) / len(ok) if ok else math.nan
-    return Objective(value, len(rows), len(rows) - len(ok), rmse, axes, sat)
+    return Objective(mean if risk == "mean" else tail, len(rows), len(rows) - len(ok), rmse, axes, sat, mean, tail,
+                     risk)
 
 
 def training_specs(camp: Campaign, controller: str, profile: str,
@@ -101,13 +121,13 @@ def submit(client: Client, camp: Campaign, controller: str, profile: str,
     return submit_specs(client, camp, training_specs(camp, controller, profile, gains))
 
 
-def score(futures: Sequence[Future]) -> tuple[Objective, list[dict]]:
+def score(futures: Sequence[Future], risk: str = "mean") -> tuple[Objective, list[dict]]:
     """The objective and the rows of submitted runs, when they have flown."""
     rows = [r for batch in gathered(futures) for r in batch]
-    return objective(rows), rows
+    return objective(rows, risk), rows
 
 
 def evaluate(client: Client, camp: Campaign, controller: str, profile: str,
-             gains: Mapping[str, Any] | None = None) -> tuple[Objective, list[dict]]:
+             gains: Mapping[str, Any] | None = None, risk: str = "mean") -> tuple[Objective, list[dict]]:
     """Fly ``camp``'s scenarios with one controller and profile; the objective and the rows."""
-    return score(submit(client, camp, controller, profile, gains))
+    return score(submit(client, camp, controller, profile, gains), risk)

@@ -88,7 +88,7 @@ def select_on(client: Client, cfg: TuneConfig, trials: list[optuna.trial.FrozenT
                           cfg.space.overrides(rounded(t.params), base))) for t in trials]
     cands = []
     for t, futures in flights:
-        o, _ = score(futures)
+        o, _ = score(futures, cfg.risk)
         cands.append(Candidate(t.number, trial_value(t), o.value, o.failures, o.runs))
     chosen = min(cands, key=lambda c: (c.value, c.train_value))
     trial = next(t for t in trials if t.number == chosen.trial)

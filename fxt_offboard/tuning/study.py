@@ -58,6 +58,7 @@ class TuneConfig:
     sampler: str = "tpe"
     seed: int = 0
     in_flight: int | None = None
+    risk: str = "mean"  # the objective's risk (objective.RISKS)
 
     @property
     def study_name(self) -> str:
@@ -96,6 +97,7 @@ class _Pending:
     futures: list
     rows: list = field(default_factory=list)
     left: int = 0
+    risk: str = "mean"
 
 
 def _sampler(cfg: TuneConfig, n_existing: int) -> optuna.samplers.BaseSampler:
@@ -142,9 +144,11 @@ def campaign_sha256(camp: Campaign) -> str:
 
 
 def _identity(cfg: TuneConfig) -> dict[str, Any]:
+    obj: dict[str, Any] = {"saturation_weight": SAT_WEIGHT, "failure_cost": FAILURE_COST}
+    if cfg.risk != "mean":  # (a study made before the risk option is a mean one, and resumes as such)
+        obj["risk"] = cfg.risk
     return {"controller": cfg.controller, "campaign": cfg.campaign.name,
-            "campaign_sha256": campaign_sha256(cfg.campaign), "params": cfg.space.names(),
-            "objective": {"saturation_weight": SAT_WEIGHT, "failure_cost": FAILURE_COST}}
+            "campaign_sha256": campaign_sha256(cfg.campaign), "params": cfg.space.names(), "objective": obj}
 
 
 def finished_trials(study: optuna.Study) -> int:
@@ -178,7 +182,7 @@ def open_study(cfg: TuneConfig, base: Profile) -> optuna.Study:
         have = probe.user_attrs.get("identity")
         if have != _identity(cfg):
             raise ConfigError(cfg.storage, f"study {cfg.study_name}", "the same controller, training campaign and "
-                              "search space as the stored study (or another --study name)", have)
+                              "search space (and --risk) as the stored study (or another --study name)", have)
         n_existing = len(probe.get_trials(deepcopy=False))
     study = optuna.create_study(study_name=cfg.study_name, storage=storage, direction="minimize",
                                 sampler=_sampler(cfg, n_existing), load_if_exists=True)
@@ -201,7 +205,7 @@ def _launch(cfg: TuneConfig, study: optuna.Study, base: Profile, client: Client,
             params[name] = trial.suggest_float(name, g.low, g.high, log=g.scale == "log")
     specs = training_specs(cfg.campaign, cfg.controller, cfg.base_profile, cfg.space.overrides(params, base))
     futures = submit_specs(client, cfg.campaign, specs)
-    pending[trial.number] = _Pending(trial, futures, left=len(futures))
+    pending[trial.number] = _Pending(trial, futures, left=len(futures), risk=cfg.risk)
     for f in futures:
         owner[f.key] = trial.number
         ac.add(f)
@@ -210,7 +214,7 @@ def _launch(cfg: TuneConfig, study: optuna.Study, base: Profile, client: Client,
 def _finish(study: optuna.Study, p: _Pending, pruned: bool) -> tuple[str, float]:
     """Tell the trial; "failed" if another process failed it as stale meanwhile (its beats stopped
     for the grace period), its result then dropped."""
-    obj = objective(p.rows)
+    obj = objective(p.rows, p.risk)
     if pruned:
         for f in p.futures:
             f.cancel()

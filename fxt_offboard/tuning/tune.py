@@ -70,9 +70,11 @@ def _provenance(cfg: TuneConfig, command: str, best: optuna.trial.FrozenTrial, o
             "training_campaign": f"{cfg.campaign.name} ({cfg.campaign.source})",
             "training_campaign_sha256": campaign_sha256(cfg.campaign),
             "base_profile": cfg.base_profile,
-            "objective": f"{obj.value:.6g} (written gains, 4 significant digits: mean over {obj.runs} runs of the "
+            "objective": f"{obj.value:.6g} (written gains, 4 significant digits: "
+                         f"{'mean' if cfg.risk == 'mean' else 'mean of the worst 10 %'} over {obj.runs} runs of the "
                          f"mean window RMSE of x, y, z, yaw + {SAT_WEIGHT} x rotor saturation; failure "
-                         f"{FAILURE_COST}; {obj.failures} failures)"}
+                         f"{FAILURE_COST}; {obj.failures} failures; risk {cfg.risk}; mean {obj.mean:.6g}, worst 10 % "
+                         f"{obj.cvar10:.6g})"}
 
 
 def tune(cfg: TuneConfig, out: Path, scheduler: str | None = None, workers: int | None = None, command: str = "",
@@ -94,7 +96,7 @@ def tune(cfg: TuneConfig, out: Path, scheduler: str | None = None, workers: int 
         if validation is not None:
             best, sel = select_on(client, cfg, top_trials(study, top), base, validation)
         gains = cfg.space.overrides(rounded(best.params), base)
-        obj, _ = evaluate(client, cfg.campaign, cfg.controller, cfg.base_profile, gains)
+        obj, _ = evaluate(client, cfg.campaign, cfg.controller, cfg.base_profile, gains, cfg.risk)
     name = f"tuned-{cfg.controller}"
     profile = tuned_profile(base, name, f"{cfg.controller} gains tuned on campaign {cfg.campaign.name} "
                             f"({res.finished} trials, objective {obj.value:.4g}) over profile {base.name}", gains)

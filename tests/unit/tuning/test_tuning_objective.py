@@ -104,3 +104,18 @@ def test_bad_input_is_one_line_and_exit_status_2(tmp_path, monkeypatch, capsys, 
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and words in err and "Traceback" not in err, err
     assert not (tmp_path / "tuning").exists()  # nothing written
+
+
+def test_the_cvar10_risk_is_the_mean_of_the_worst_tenth_of_the_runs():
+    # Given 20 runs of rising cost and one lost among them
+    rows = [{**ROW, "rmse_window_x": 0.01 * (i + 1)} for i in range(19)] + [{**ROW, "outcome": "lost_control"}]
+    costs = sorted(run_cost(r) for r in rows)
+    o_mean, o_tail = objective(rows), objective(rows, "cvar10")
+    # Then the mean is the mean of all, the risk the mean of the worst two (ceil(10 % of 20)): the lost run's
+    assert o_mean.value == pytest.approx(sum(costs) / 20) and o_mean.risk == "mean"
+    assert o_tail.value == pytest.approx((costs[-1] + costs[-2]) / 2) and costs[-1] == FAILURE_COST
+    assert o_tail.mean == o_mean.value and o_mean.cvar10 == o_tail.value and o_tail.failures == 1
+    # and a set smaller than ten runs is judged by its worst
+    assert objective(rows[:5], "cvar10").value == pytest.approx(max(run_cost(r) for r in rows[:5]))
+    with pytest.raises(ValueError, match="risk"):
+        objective(rows, "worst")

@@ -99,3 +99,8 @@ def test_a_stored_study_is_resumed_only_for_the_same_controller_and_campaign(tmp
     other = TuneConfig("esobc", load_schema("esobc"), camp, storage=url, study="s")
     with pytest.raises(ConfigError, match="the same controller, training campaign and search space"):
         open_study(other, rec)
+    # and so is the same controller under another risk: a study's trials are of one objective
+    import dataclasses
+
+    with pytest.raises(ConfigError, match="the same controller, training campaign and search space"):
+        open_study(dataclasses.replace(cfg, risk="cvar10"), rec)
