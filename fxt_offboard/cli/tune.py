@@ -76,7 +76,7 @@ def _check(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from fxt_offboard.tuning.study import TuneConfig, check_storage
-    from fxt_offboard.tuning.tune import tune
+    from fxt_offboard.tuning.tune import PAPER_MISSION, tune
 
     _check(args)
     ctrl = args.controller.lower()
@@ -109,5 +109,9 @@ def run(args: argparse.Namespace) -> int:
     say(f"{ctrl}: {res.finished} trials ({res.flown} flown now) in {res.wall_s:.0f} s; written #{res.best_trial} "
           f"(objective {res.best_value:.5g}), its gains as written {o.value:.5g} (window RMSE {o.rmse:.4g}, saturation "
           f"{100 * o.saturation:.2f} %, {o.failures} failures)")
+    if res.paper is not None:
+        say(f"on the paper mission ({PAPER_MISSION}, one flight): cost {res.paper['tuned']:.5g}, profile "
+            f"{cfg.base_profile} {res.paper['base']:.5g}" + (" (worse)" if res.paper["tuned"] > res.paper["base"]
+                                                               else ""))
     say(", ".join(str(p) for p in res.files))
     return 0

@@ -15,11 +15,13 @@ from pathlib import Path
 import optuna
 from optuna.trial import TrialState
 
+from fxt_offboard.analysis.study import simulate
 from fxt_offboard.base.config import ConfigError
+from fxt_offboard.campaign.rows import flat_metrics
 from fxt_offboard.campaign.runner import dask_client
 from fxt_offboard.campaign.spec import Campaign
-from fxt_offboard.control.gains import load_profile
-from fxt_offboard.tuning.objective import FAILURE_COST, SAT_WEIGHT, Objective, evaluate
+from fxt_offboard.control.gains import Profile, load_profile
+from fxt_offboard.tuning.objective import FAILURE_COST, SAT_WEIGHT, Objective, evaluate, run_cost
 from fxt_offboard.tuning.plots import export_plots
 from fxt_offboard.tuning.profile_file import package_versions, rounded, tuned_profile, write_profile
 from fxt_offboard.tuning.select import Selection, select_on, top_trials
@@ -31,6 +33,8 @@ log = logging.getLogger(__name__)
 
 TRIALS = "trials.json"
 VALIDATION = "validation.json"
+#: the mission every tuned profile is also reported on (the paper's own, docs/design.md §12)
+PAPER_MISSION = "paper_steps"
 
 
 @dataclass(frozen=True)
@@ -44,6 +48,7 @@ class TuneOutcome:
     wall_s: float
     files: tuple[Path, ...]
     selection: Selection | None = None
+    paper: dict[str, float] | None = None  # the objective of one paper_steps flight: "tuned", "base"
 
 
 def _write_json(data, path: Path) -> Path:
@@ -61,8 +66,19 @@ def _trials_json(study: optuna.Study, path: Path) -> Path:
     return _write_json(rows, path)
 
 
+def paper_mission(controller: str, base: Profile, tuned: Profile) -> dict[str, float]:
+    """The run cost (the objective's, of one run) of the paper mission flown in process with the
+    tuned gains and with the profile they started from: what a tuned profile does where the paper
+    flies (docs/tuning.md)."""
+    out = {}
+    for label, prof in (("tuned", tuned), ("base", base)):
+        m = simulate(PAPER_MISSION, controller, prof)[controller]
+        out[label] = run_cost({"outcome": m["run"]["outcome"]["kind"], **flat_metrics(m)})
+    return out
+
+
 def _provenance(cfg: TuneConfig, command: str, best: optuna.trial.FrozenTrial, obj: Objective,
-                finished: int, sel: Selection | None) -> dict:
+                finished: int, sel: Selection | None, paper: dict[str, float]) -> dict:
     chosen = {"selection": sel.provenance()} if sel else {}
     return {"command": command or "(library call)", "versions": package_versions(), "seed": cfg.seed,
             "sampler": cfg.sampler, "study": f"{cfg.study_name} in {cfg.storage}",
@@ -74,7 +90,9 @@ def _provenance(cfg: TuneConfig, command: str, best: optuna.trial.FrozenTrial, o
                          f"{'mean' if cfg.risk == 'mean' else 'mean of the worst 10 %'} over {obj.runs} runs of the "
                          f"mean window RMSE of x, y, z, yaw + {SAT_WEIGHT} x rotor saturation; failure "
                          f"{FAILURE_COST}; {obj.failures} failures; risk {cfg.risk}; mean {obj.mean:.6g}, worst 10 % "
-                         f"{obj.cvar10:.6g})"}
+                         f"{obj.cvar10:.6g})",
+            "paper_mission": f"{PAPER_MISSION} flown once in process: cost {paper['tuned']:.6g} (profile "
+                             f"{cfg.base_profile}: {paper['base']:.6g})"}
 
 
 def tune(cfg: TuneConfig, out: Path, scheduler: str | None = None, workers: int | None = None, command: str = "",
@@ -100,8 +118,11 @@ def tune(cfg: TuneConfig, out: Path, scheduler: str | None = None, workers: int 
     name = f"tuned-{cfg.controller}"
     profile = tuned_profile(base, name, f"{cfg.controller} gains tuned on campaign {cfg.campaign.name} "
                             f"({res.finished} trials, objective {obj.value:.4g}) over profile {base.name}", gains)
-    path = write_profile(out / f"{name}.toml", profile, _provenance(cfg, command, best, obj, res.finished, sel))
+    paper = paper_mission(cfg.controller, base, profile)
+    path = write_profile(out / f"{name}.toml", profile, _provenance(cfg, command, best, obj, res.finished, sel,
+                                                                    paper))
     files = (path, _trials_json(study, out / TRIALS), *export_plots(study, out))
     if sel is not None:
         files += (_write_json(sel.as_dict(), out / VALIDATION),)
-    return TuneOutcome(path, obj, best.number, trial_value(best), res.finished, res.flown, res.wall_s, files, sel)
+    return TuneOutcome(path, obj, best.number, trial_value(best), res.finished, res.flown, res.wall_s, files, sel,
+                       paper)

@@ -70,6 +70,9 @@ def test_a_tiny_study_end_to_end_writes_a_profile_that_loads_and_flies_its_recor
     prof = load_profile(out / "tuned-bc.toml")
     text = (out / "tuned-bc.toml").read_text()
     assert prof.name == "tuned-bc" and "#   command = fxt tune bc --train tiny.toml" in text
+    # with what it does on the paper mission, against the profile it started from
+    assert "#   paper_mission = paper_steps flown once in process: cost " in text
+    assert "on the paper mission (paper_steps, one flight): cost " in r.stdout
     camp = load_campaign(tmp_path / "tiny.toml")
     assert f"#   training_campaign_sha256 = {campaign_sha256(camp)}" in text
     # and its file flies the objective it records, no worse than the profile it started from
