@@ -50,11 +50,11 @@ class Outcome:
         return {"kind": self.kind, "t_s": self.t_s, "reason": self.reason}
 
     def describe(self) -> str:
-        """One phrase: ``lost_control at 23.40 s (roll 154 deg beyond 60 deg for 0.3 s)``."""
+        """One phrase: ``lost_control at 23.40 s: roll 154 deg beyond 60 deg for 0.3 s``."""
         if self.flown:
             return FLOWN
         at = f" at {self.t_s:.2f} s" if self.t_s is not None else ""
-        return f"{self.kind}{at}" + (f" ({self.reason})" if self.reason else "")
+        return f"{self.kind}{at}" + (f": {self.reason}" if self.reason else "")
 
 
 def _first_held(cond: np.ndarray, t: np.ndarray, hold_s: float) -> int | None:
