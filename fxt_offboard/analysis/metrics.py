@@ -89,7 +89,8 @@ class MetricWindows(Protocol):
     def smooth_s(self) -> float:
         """Width of the centred moving average used for settling (0.5 s) [s]."""
 
-    # (optional) settle_band_abs: an absolute band [m; rad for yaw] instead, when not None
+    # (optional) settle_band_abs: an absolute band [m; rad for yaw] instead, when not None;
+    # bound_tilt_rad: the tilt the minimum-time bound of a step allows (bounds.min_step_time)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -211,7 +212,7 @@ def _empty_axis(size: float | None) -> dict:
 
 
 def _steps(flog: FlightLog, e: np.ndarray, step_times: Sequence[float], band: float, smooth_s: float,
-           band_abs: float | None = None) -> list:
+           band_abs: float | None = None, tilt: float | None = None) -> list:
     """Overshoot and settling per reference step and axis (docs/design.md §13 bullet 3).
 
     Segment of a step: ``ts <= t < next step`` (or the end of the log). Size: reference at the last
@@ -253,12 +254,12 @@ def _steps(flog: FlightLog, e: np.ndarray, step_times: Sequence[float], band: fl
                 "settling_s": _f(t_cross - ts),
                 "settled": bool(settled),
             }
-        out.append({"t": ts, "axes": axes, "pos": _pos_step(flog, ref, i0, i1, ts, band, band_abs)})
+        out.append({"t": ts, "axes": axes, "pos": _pos_step(flog, ref, i0, i1, ts, band, band_abs, tilt)})
     return out
 
 
 def _pos_step(flog: FlightLog, ref: np.ndarray, i0: int, i1: int, ts: float, band: float,
-              band_abs: float | None) -> dict | None:
+              band_abs: float | None, tilt: float | None) -> dict | None:
     """The position step as a whole (:mod:`fxt_offboard.analysis.bounds`, docs/design.md §13.7):
     its size, the airframe's minimum time, the raw-error settling and overshoot, and their ratio."""
     d = ref[i1 - 1, :3] - ref[i0 - 1, :3]
@@ -270,7 +271,7 @@ def _pos_step(flog: FlightLog, ref: np.ndarray, i0: int, i1: int, ts: float, ban
     t_min = None
     if g is not None and m.hover_omega > 0.0:
         t_lo, t_hi = airframe_thrust_limits(m.mass, float(g), m.hover_omega, m.omega_min, m.omega_max)
-        t_min = min_step_time(d, m.mass, float(g), t_lo, t_hi)
+        t_min = min_step_time(d, m.mass, float(g), t_lo, t_hi, tilt)
     level = band * size if band_abs is None else band_abs
     t_settle, settled, over = raw_step(flog.t[i0:i1], flog.pos[i0:i1], ref[i1 - 1, :3], d, ts, level)
     return {"size_m": size, "t_min_s": _f(t_min), "settling_raw_s": _f(t_settle), "settled_raw": settled,
@@ -449,10 +450,12 @@ def compute_metrics(log: FlightLog, windows: MetricWindows) -> dict:
             "settle_band": band,
             "smooth_s": smooth_s,
             **({"settle_band_abs": float(band_abs)} if band_abs is not None else {}),
+            **({"bound_tilt_rad": float(windows.bound_tilt_rad)}
+               if getattr(windows, "bound_tilt_rad", None) is not None else {}),
         },
     }
     out.update(_tracking(t, e, t_from, window))
-    out["steps"] = _steps(flog, e, step_times, band, smooth_s, band_abs)
+    out["steps"] = _steps(flog, e, step_times, band, smooth_s, band_abs, getattr(windows, "bound_tilt_rad", None))
     out["attitude_rmse"] = _attitude(flog, t_from)
     out["effort"] = _effort(flog, t_from)
     out["observer"] = _observer(flog, window, step_times)

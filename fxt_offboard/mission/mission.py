@@ -103,6 +103,9 @@ class MetricWindows:
     smooth_s: float = field(0.5, unit="s", min=0.0, max=TIME_LIMIT_S)
     settle_band_abs: float | None = field(None, unit="m (rad for yaw)", doc="an absolute settling band instead",
                                           gt=0.0, max=1e3)
+    bound_tilt_rad: float | None = field(None, unit="rad", gt=0.0, lt=1.5707,
+                                         doc="the tilt the minimum-time bound of a step allows (unset: the thrust "
+                                             "and rotor limits only; docs/design.md §13.7)")
 
 
 # --------------------------------------------------------------------------------------------- mission

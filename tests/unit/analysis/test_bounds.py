@@ -60,3 +60,18 @@ def test_raw_settling_is_the_last_exit_from_the_band_without_smoothing():
     pos[-1, 0] = 0.5  # out of the band at the end: not settled
     _, settled, _ = raw_step(t, pos, target, target, 0.0, 0.05)
     assert not settled
+    pos[-1, 0] = 1.0
+    pos[(t >= 4.2) & (t < 4.3), 0] = 1.1  # back in the band for less than HOLD_S before the end: not settled
+    ts, settled, _ = raw_step(t, pos, target, target, 0.0, 0.05)
+    assert not settled and ts == pytest.approx(t[-1])
+
+
+def test_a_tilt_limit_caps_a_level_step_at_g_tan_tilt_and_leaves_a_climb_alone():
+    assert max_acceleration((1, 0, 0), M, G, 0.0, T_MAX, tilt_max=0.6) == pytest.approx(G * math.tan(0.6))
+    assert max_acceleration((0, 0, 1), M, G, 0.0, T_MAX, tilt_max=0.6) == pytest.approx(A - G)
+    assert min_step_time((30, 0, 0), M, G, 0.0, T_MAX, 0.6) == pytest.approx(2 * math.sqrt(30 / (G * math.tan(0.6))))
+    # a diagonal climb: the tilt limit binds on the way up, the same along -u
+    u = np.array([1.0, 0.0, 1.0]) / math.sqrt(2)
+    a = max_acceleration(u, M, G, 0.0, T_MAX, tilt_max=0.6)
+    f = a * u + np.array([0, 0, G])
+    assert math.atan2(math.hypot(f[0], f[1]), f[2]) == pytest.approx(0.6) or np.linalg.norm(f) == pytest.approx(A)
