@@ -436,6 +436,7 @@ def compute_metrics(log: FlightLog, windows: MetricWindows) -> dict:
     step_times = tuple(float(s) for s in windows.step_times or ())
     band = float(windows.settle_band)
     band_abs = getattr(windows, "settle_band_abs", None)
+    tilt = getattr(windows, "bound_tilt_rad", None)
     smooth_s = float(windows.smooth_s)
     t = flog.t
     e = flog.pos_error()
@@ -450,12 +451,11 @@ def compute_metrics(log: FlightLog, windows: MetricWindows) -> dict:
             "settle_band": band,
             "smooth_s": smooth_s,
             **({"settle_band_abs": float(band_abs)} if band_abs is not None else {}),
-            **({"bound_tilt_rad": float(windows.bound_tilt_rad)}
-               if getattr(windows, "bound_tilt_rad", None) is not None else {}),
+            **({"bound_tilt_rad": float(tilt)} if tilt is not None else {}),
         },
     }
     out.update(_tracking(t, e, t_from, window))
-    out["steps"] = _steps(flog, e, step_times, band, smooth_s, band_abs, getattr(windows, "bound_tilt_rad", None))
+    out["steps"] = _steps(flog, e, step_times, band, smooth_s, band_abs, tilt)
     out["attitude_rmse"] = _attitude(flog, t_from)
     out["effort"] = _effort(flog, t_from)
     out["observer"] = _observer(flog, window, step_times)
