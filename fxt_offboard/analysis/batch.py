@@ -95,10 +95,6 @@ class RunResult:
         """The simulator stopped the run (a state not finite or beyond 10 km)."""
         return self.outcome.kind == DIVERGED
 
-    @property
-    def flown(self) -> bool:
-        return self.outcome.flown
-
 
 @dataclass(frozen=True)
 class BatchResult:

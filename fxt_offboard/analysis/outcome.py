@@ -10,13 +10,14 @@ The record of a run that was not flown ends at the event: what follows it is nev
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from fxt_offboard.analysis.metrics import compute_metrics
-from fxt_offboard.mission.loss import LossLimits
+from fxt_offboard.mission.loss import LossLimits, ground_reason, path_reason, tilt_reason
 from fxt_offboard.sim.flightlog import FlightLog
 
 if TYPE_CHECKING:
@@ -81,21 +82,16 @@ def path_distance(flog: FlightLog) -> tuple[np.ndarray, np.ndarray]:
         return np.zeros(0), np.zeros(0)
     changed = np.zeros(n, dtype=bool)
     changed[1:] = np.any(ref[1:] != ref[:-1], axis=1)
-    seg = np.cumsum(changed)
-    starts = np.flatnonzero(changed)
-    prev_of_seg = np.vstack([ref[:1], ref[starts - 1]])
-    a = prev_of_seg[seg]
+    prev_of_seg = np.vstack([ref[:1], ref[np.flatnonzero(changed) - 1]])
+    a = prev_of_seg[np.cumsum(changed)]
     ab = ref - a
     ap = flog.pos - a
     den = np.einsum("ij,ij->i", ab, ab)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        u = np.where(den > 0.0, np.einsum("ij,ij->i", ap, ab) / np.where(den > 0.0, den, 1.0), 0.0)
-    u = np.clip(u, 0.0, 1.0)
-    return np.linalg.norm(ap - u[:, None] * ab, axis=1), np.sqrt(den)
-
-
-def _length(m: float) -> str:
-    return f"{m / 1e3:.3g} km" if m >= 1e3 else f"{m:.3g} m"
+    moved = den > 0.0
+    u = np.zeros(n)
+    u[moved] = np.clip(np.einsum("ij,ij->i", ap[moved], ab[moved]) / den[moved], 0.0, 1.0)
+    r = ap - u[:, None] * ab
+    return np.sqrt(np.einsum("ij,ij->i", r, r)), np.sqrt(den)
 
 
 def detect_outcome(flog: FlightLog, limits: LossLimits, stopped: bool = False) -> Outcome:
@@ -106,25 +102,23 @@ def detect_outcome(flog: FlightLog, limits: LossLimits, stopped: bool = False) -
     n = len(t)
     events: list[tuple[int, str]] = []
     if n:
-        roll_deg = np.degrees(np.abs(flog.euler[:, 0]))
-        pitch_deg = np.degrees(np.abs(flog.euler[:, 1]))
-        for name, ang, lim, hold in (("roll", roll_deg, limits.roll_deg, limits.roll_ttri_s),
-                                     ("pitch", pitch_deg, limits.pitch_deg, limits.pitch_ttri_s)):
+        for name, axis, lim, hold in (("roll", 0, limits.roll_deg, limits.roll_ttri_s),
+                                      ("pitch", 1, limits.pitch_deg, limits.pitch_ttri_s)):
             if lim > 0.0:
-                k = _first_held(ang > lim, t, hold)
+                ang = np.abs(flog.euler[:, axis])
+                k = _first_held(ang > np.radians(lim), t, hold)
                 if k is not None:
-                    events.append((k, f"{name} {ang[k]:.0f} deg beyond {lim:g} deg for {hold:g} s"))
+                    events.append((k, tilt_reason(name, math.degrees(float(ang[k])), lim, hold)))
         dist, seg = path_distance(flog)
         bound = limits.path_error_m + limits.path_error_frac * seg
         k = _first_held(dist > bound, t, limits.path_error_s)
         if k is not None:
-            events.append((k, f"{_length(float(dist[k]))} from the reference path for {limits.path_error_s:g} s "
-                              f"(limit {float(bound[k]):.3g} m)"))
-        speed = np.linalg.norm(flog.vel, axis=1)
+            events.append((k, path_reason(float(dist[k]), limits.path_error_s, float(bound[k]))))
+        speed = np.sqrt(np.einsum("ij,ij->i", flog.vel, flog.vel))
         hit = np.flatnonzero((flog.pos[:, 2] <= limits.ground_z_m) & (speed > limits.ground_speed_m_s))
         if hit.size:
             k = int(hit[0])
-            events.append((k, f"hit the ground at {speed[k]:.1f} m/s"))
+            events.append((k, ground_reason(float(speed[k]))))
     if events:
         k, why = min(events, key=lambda e: e[0])
         return Outcome(LOST, float(t[k]), why)

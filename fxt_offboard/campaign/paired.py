@@ -31,10 +31,10 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from fxt_offboard.campaign.rows import column, flown_mask, group_masks
+from fxt_offboard.campaign.rows import column, flown_mask, group_masks, window_pos_rmse
 
-__all__ = ["paired", "scores", "ranking_line", "pair_rows", "losses", "strata_markdown", "N_BOOT", "CONFIDENCE",
-           "SCORE", "TIE_REL"]
+__all__ = ["paired", "scores", "ranking_line", "pair_rows", "losses", "strata_markdown", "paired_markdown",
+           "N_BOOT", "CONFIDENCE", "SCORE", "TIE_REL"]
 
 N_BOOT = 2000
 CONFIDENCE = 0.95
@@ -45,7 +45,7 @@ _BINS = 3
 
 def scores(table: pa.Table) -> np.ndarray:
     """Each row's score (module docstring): +inf for a run that was not flown or has no window RMSE."""
-    s = np.sqrt(sum(column(table, f"rmse_window_{a}") ** 2 for a in ("x", "y", "z")))
+    s = window_pos_rmse(table)
     s[~flown_mask(table) | ~np.isfinite(s)] = math.inf
     return s
 
@@ -139,8 +139,9 @@ def paired(table: pa.Table, factors: Sequence[str] = (), seed: int = 0) -> dict[
     scen = np.array(table.column("scenario").to_pylist(), dtype=np.int64)
     n_scen = int(scen.max()) + 1 if scen.size else 0
     s = scores(table)
-    groups = [(name, _by_scenario(s, sel, scen, n_scen)) for name, sel in group_masks(table)]
-    first = group_masks(table)[0][1] if groups else np.zeros(0, dtype=bool)
+    masks = group_masks(table)
+    groups = [(name, _by_scenario(s, sel, scen, n_scen)) for name, sel in masks]
+    first = masks[0][1] if masks else np.zeros(0, dtype=bool)
     fac = {f: _by_scenario(column(table, f), first, scen, n_scen) for f in factors}
     pairs = []
     for i, (a, sa) in enumerate(groups):
@@ -197,6 +198,18 @@ def losses(p: dict[str, Any]) -> list[str]:
                     out.append(f"{loser} loses to {winner} where {name} is {span}: {winner} wins "
                                f"{100 * rate:.0f} % of {r['n']}")
     return out
+
+
+def paired_markdown(p: dict[str, Any], intro: Sequence[str]) -> list[str]:
+    """The Markdown of one set of paired comparisons after the ``intro`` lines: the ranking, the
+    pairs' table, where a law loses and the win rates by factor."""
+    ph, pr = pair_rows(p)
+    lines = [*intro, "", f"Ranking: {p['ranking']}", "", "| " + " | ".join(ph) + " |", "|" + "---|" * len(ph)]
+    lines += ["| " + " | ".join(r) + " |" for r in pr]
+    lost = losses(p)
+    if lost:
+        lines += ["", "Where a law loses:", ""] + [f"- {x}" for x in lost]
+    return lines + strata_markdown(p)
 
 
 def strata_markdown(p: dict[str, Any]) -> list[str]:

@@ -13,7 +13,7 @@ import numpy as np
 import pyarrow as pa
 
 from fxt_offboard.analysis.figure import agg_figure
-from fxt_offboard.campaign.rows import flown_mask, group_masks
+from fxt_offboard.campaign.rows import flown_mask, group_masks, window_pos_rmse
 from fxt_offboard.campaign.summary import column
 
 __all__ = ["campaign_plots"]
@@ -47,11 +47,6 @@ def _log_if_positive(ax, values: np.ndarray) -> None:
         ax.set_yscale("log")
 
 
-def _pos_rmse(table: pa.Table) -> np.ndarray:
-    x, y, z = (column(table, f"rmse_window_{a}") for a in "xyz")
-    return np.sqrt(x * x + y * y + z * z)
-
-
 def _cases(table: pa.Table, keys: Sequence[str], x: np.ndarray) -> list[tuple[str, np.ndarray]]:
     """Panels: the combinations of the varied columns that take 2-4 values (other than ``x`` and
     the columns moving with it), e.g. which disturbance is on; one panel when there are none."""
@@ -75,7 +70,7 @@ def _cases(table: pa.Table, keys: Sequence[str], x: np.ndarray) -> list[tuple[st
 
 
 def _vs_keys(table: pa.Table, keys: Sequence[str], out: Path) -> list[Path]:
-    groups, ok, y = group_masks(table), _ok(table), _pos_rmse(table)
+    groups, ok, y = group_masks(table), _ok(table), window_pos_rmse(table)
     paths = []
     for key in keys:
         x = column(table, key)

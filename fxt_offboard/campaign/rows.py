@@ -28,7 +28,8 @@ import pyarrow as pa
 from fxt_offboard.analysis.outcome import FLOWN, REFUSED, Outcome
 from fxt_offboard.campaign.spec import RunSpec
 
-__all__ = ["row_of", "flat_metrics", "AXES", "flown_mask", "column", "group_masks", "profile_label"]
+__all__ = ["row_of", "flat_metrics", "AXES", "flown_mask", "column", "group_masks", "profile_label",
+           "window_pos_rmse"]
 
 AXES = ("x", "y", "z", "yaw")
 _SKIP = ("controller", "profile", "params", "timing", "steps", "run")
@@ -147,3 +148,9 @@ def group_masks(table: pa.Table) -> list[tuple[str, np.ndarray]]:
         sel = np.array([(c, p) == key for c, p in zip(ctrl, prof)])
         out.append((f"{key[0]}/{profile_label(key[1])}" if multi else key[0], sel))
     return out
+
+
+def window_pos_rmse(table: pa.Table) -> np.ndarray:
+    """Each row's disturbance-window position RMSE, ``sqrt(x² + y² + z²)`` of ``rmse_window_x/y/z`` [m]."""
+    x, y, z = (column(table, f"rmse_window_{a}") for a in "xyz")
+    return np.sqrt(x * x + y * y + z * z)

@@ -16,7 +16,7 @@ import pyarrow as pa
 
 from fxt_offboard.analysis.outcome import DIVERGED, FLOWN, LOST, REFUSED
 from fxt_offboard.base.text import COLUMNS, fit_lines
-from fxt_offboard.campaign.paired import losses, pair_rows, paired, strata_markdown
+from fxt_offboard.campaign.paired import losses, pair_rows, paired, paired_markdown
 from fxt_offboard.campaign.rows import column, profile_label
 
 __all__ = ["summarize", "write_summary", "summary_rows", "terminal_text", "SUMMARY_METRICS", "column", "LEGEND"]
@@ -71,8 +71,9 @@ _PAIRED_LEGEND = ("Paired: each scenario (the same draw and noise) flown by both
                   "mean diff: over the scenarios both flew; [95 % bootstrap interval]; ranking: < only where the "
                   "difference's interval excludes 0 and the win rate's excludes 50 %, else ~.")
 
-#: the columns of a summary row before its metrics (controller, profile, runs, outcomes, saturation)
-_FIRST = 7
+#: the columns of a summary row before its metrics
+_HEAD = ("controller", "profile", "runs", "lost", "div", "ref", "saturation")
+_FIRST = len(_HEAD)
 
 
 def _cell(s: dict, scale: float = 1.0) -> str:
@@ -85,7 +86,7 @@ def summary_rows(summary: dict[str, Any]) -> tuple[list[str], list[list[str]]]:
     """(header, rows) of the summary table: one row per controller and profile, median [p5, p95]
     per metric that any group has."""
     ms = [m for m in SUMMARY_METRICS if any(g[m]["n"] for g in summary["groups"])]
-    header = ["controller", "profile", "runs", "lost", "div", "ref", "saturation", *ms]
+    header = [*_HEAD, *ms]
     rows = []
     for g in summary["groups"]:
         sat, oc = g["saturation_mean"], g["outcomes"]
@@ -102,14 +103,7 @@ def markdown(summary: dict[str, Any], title: str) -> str:
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     p = summary.get("paired")
     if p:
-        ph, pr = pair_rows(p)
-        lines += ["", "## Paired comparisons", "", _PAIRED_LEGEND, "", f"Ranking: {p['ranking']}", "",
-                  "| " + " | ".join(ph) + " |", "|" + "---|" * len(ph)]
-        lines += ["| " + " | ".join(r) + " |" for r in pr]
-        lost = losses(p)
-        if lost:
-            lines += ["", "Where a law loses:", ""] + [f"- {x}" for x in lost]
-        lines += strata_markdown(p)
+        lines += paired_markdown(p, ["", "## Paired comparisons", "", _PAIRED_LEGEND])
     return "\n".join(lines) + "\n"
 
 

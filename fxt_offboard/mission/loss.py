@@ -18,10 +18,10 @@ import math
 from dataclasses import dataclass
 
 from fxt_offboard.base.config import field
-from fxt_offboard.base.px4_failure import FD_FAIL_DEG, FD_FAIL_TTRI_S
+from fxt_offboard.base.px4_failure import FD_FAIL_DEG, FD_FAIL_TTRI_S, Hysteresis
 from fxt_offboard.mission.limits import TIME_LIMIT_S
 
-__all__ = ["LossLimits", "LossWatch"]
+__all__ = ["LossLimits", "LossWatch", "tilt_reason", "path_reason", "ground_reason"]
 
 
 @dataclass(frozen=True)
@@ -42,6 +42,22 @@ class LossLimits:
                                     doc="ground contact faster than this is a crash")
 
 
+def tilt_reason(name: str, deg: float, limit_deg: float, hold_s: float) -> str:
+    """Why the attitude rule fired (the same words whoever applies it)."""
+    return f"{name} {deg:.0f} deg beyond {limit_deg:g} deg for {hold_s:g} s"
+
+
+def path_reason(dist_m: float, hold_s: float, bound_m: float) -> str:
+    """Why the path rule fired."""
+    where = f"{dist_m / 1e3:.3g} km" if dist_m >= 1e3 else f"{dist_m:.3g} m"
+    return f"{where} from the reference path for {hold_s:g} s (limit {bound_m:.3g} m)"
+
+
+def ground_reason(speed_m_s: float) -> str:
+    """Why the ground rule fired."""
+    return f"hit the ground at {speed_m_s:.1f} m/s"
+
+
 class LossWatch:
     """The rules of :class:`LossLimits` applied one state at a time (the offboard's view while it
     flies; :func:`fxt_offboard.analysis.outcome.detect_outcome` applies them to a whole record, and
@@ -49,18 +65,9 @@ class LossWatch:
 
     def __init__(self, limits: LossLimits):
         self.lim = limits
-        self._since: dict[str, float | None] = {"roll": None, "pitch": None, "path": None}
+        self._held = {"roll": Hysteresis(), "pitch": Hysteresis(), "path": Hysteresis()}
         self._ref: tuple[float, float, float] | None = None
         self._prev_ref: tuple[float, float, float] | None = None
-
-    def _held(self, key: str, cond: bool, t: float, hold_s: float) -> bool:
-        if not cond:
-            self._since[key] = None
-            return False
-        since = self._since[key]
-        if since is None:
-            since = self._since[key] = t
-        return t - since >= hold_s - 1e-9
 
     def _path_distance(self, pos, ref) -> tuple[float, float]:
         """(distance from the path, length of the path's segment)."""
@@ -82,14 +89,13 @@ class LossWatch:
         for key, ang, deg, hold in (("roll", euler[0], lim.roll_deg, lim.roll_ttri_s),
                                     ("pitch", euler[1], lim.pitch_deg, lim.pitch_ttri_s)):
             a = math.degrees(abs(ang))
-            if deg > 0.0 and self._held(key, a > deg, t, hold):
-                return f"{key} {a:.0f} deg beyond {deg:g} deg for {hold:g} s"
+            if deg > 0.0 and self._held[key].update(a > deg, t, hold):
+                return tilt_reason(key, a, deg, hold)
         d, length = self._path_distance(pos, ref_pos)
         bound = lim.path_error_m + lim.path_error_frac * length
-        if self._held("path", d > bound, t, lim.path_error_s):
-            where = f"{d / 1e3:.3g} km" if d >= 1e3 else f"{d:.3g} m"
-            return f"{where} from the reference path for {lim.path_error_s:g} s (limit {bound:.3g} m)"
+        if self._held["path"].update(d > bound, t, lim.path_error_s):
+            return path_reason(d, lim.path_error_s, bound)
         speed = math.sqrt(sum(float(v) ** 2 for v in vel))
         if float(pos[2]) <= lim.ground_z_m and speed > lim.ground_speed_m_s:
-            return f"hit the ground at {speed:.1f} m/s"
+            return ground_reason(speed)
         return None

@@ -17,7 +17,7 @@ from pathlib import Path
 import pyarrow as pa
 
 from fxt_offboard.base.text import COLUMNS, fit_lines
-from fxt_offboard.campaign.paired import losses, pair_rows, paired, strata_markdown
+from fxt_offboard.campaign.paired import losses, paired, paired_markdown
 from fxt_offboard.campaign.report import varied_columns
 from fxt_offboard.campaign.runner import dask_client
 from fxt_offboard.campaign.spec import Campaign
@@ -127,17 +127,9 @@ def paired_by_campaign(cells: Sequence[Cell], campaigns: Sequence[Campaign]) -> 
 def _paired_markdown(by_camp: dict[str, dict | None]) -> list[str]:
     lines: list[str] = []
     for name, p in by_camp.items():
-        if not p:
-            continue
-        ph, pr = pair_rows(p)
-        lines += ["", f"Paired on {name}, scenario by scenario (score: window position RMSE; a run not flown loses "
-                  "to any flown one; [95 % bootstrap interval]):", "", f"Ranking: {p['ranking']}", "",
-                  "| " + " | ".join(ph) + " |", "|" + "---|" * len(ph)]
-        lines += ["| " + " | ".join(r) + " |" for r in pr]
-        lost = losses(p)
-        if lost:
-            lines += ["", "Where a law loses:", ""] + [f"- {x}" for x in lost]
-        lines += strata_markdown(p)
+        if p:
+            lines += paired_markdown(p, ["", f"Paired on {name}, scenario by scenario (score: window position RMSE; "
+                                         "a run not flown loses to any flown one; [95 % bootstrap interval]):"])
     return lines
 
 
@@ -147,7 +139,8 @@ def terminal_lines(by_camp: dict[str, dict | None], width: int = COLUMNS) -> str
     lines = []
     for name, p in by_camp.items():
         if p:
-            lines.append(f"paired on {name}: {p['ranking']} (< only where the 95 % interval excludes 0)")
+            lines.append(f"paired on {name}: {p['ranking']} (< only where the 95 % intervals of the difference "
+                         "and of the win rate both exclude a tie)")
             lines += [f"  {x}" for x in losses(p)]
     return fit_lines("\n".join(lines), width) + "\n" if lines else ""
 

@@ -4,8 +4,8 @@ The test is PX4's ``FailureDetector::updateAttitudeStatus``
 (src/modules/commander/failure_detector/FailureDetector.cpp): ``|roll|`` beyond ``FD_FAIL_R`` or
 ``|pitch|`` beyond ``FD_FAIL_P`` (ZYX Euler angles of the estimated attitude; a limit of 0 disables
 its test), each through a hysteresis that turns true only once the condition has held for
-``FD_FAIL_R_TTRI`` / ``FD_FAIL_P_TTRI`` and false at once (``systemlib::Hysteresis`` with
-``set_hysteresis_time_from(false, ttri)``). It runs only while the mode controls the attitude
+``FD_FAIL_R_TTRI`` / ``FD_FAIL_P_TTRI`` and false at once
+(:class:`fxt_offboard.base.px4_failure.Hysteresis`). It runs only while the mode controls the attitude
 (``FailureDetector::update``: ``flag_control_attitude_enabled``, set by
 src/modules/commander/ModeUtil/control_mode.cpp: every mode but Acro, and Offboard only with a
 position, velocity, acceleration or attitude setpoint; body rates and actuators leave the attitude
@@ -22,33 +22,13 @@ from __future__ import annotations
 
 import math
 
+from fxt_offboard.base.px4_failure import Hysteresis
 from sitl.autopilot.param_table import CBRK_FLIGHTTERM_KEY
 from sitl.autopilot.parameters import ParamStore
 
-__all__ = ["FailureDetector", "Hysteresis", "CBRK_FLIGHTTERM_KEY", "LOCKDOWN_TEXT", "TERMINATE_TEXT"]
+__all__ = ["FailureDetector", "CBRK_FLIGHTTERM_KEY", "LOCKDOWN_TEXT", "TERMINATE_TEXT"]
 LOCKDOWN_TEXT = "Critical failure detected: lockdown"
 TERMINATE_TEXT = "Critical failure detected: terminate flight"
-
-
-class Hysteresis:
-    """PX4's ``systemlib::Hysteresis`` with a delay on the way to true only."""
-
-    def __init__(self) -> None:
-        self.state = False
-        self._since: float | None = None
-
-    def update(self, cond: bool, now: float, delay_s: float) -> bool:
-        if not cond:
-            self.state, self._since = False, None
-        elif not self.state:
-            if self._since is None:
-                self._since = now
-            if now - self._since >= delay_s - 1e-9:
-                self.state = True
-        return self.state
-
-    def reset(self) -> None:
-        self.state, self._since = False, None
 
 
 class FailureDetector:

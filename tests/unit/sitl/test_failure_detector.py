@@ -9,8 +9,9 @@ import math
 import pytest
 from pymavlink.dialects.v20 import common as M
 
+from fxt_offboard.base.px4_failure import Hysteresis
 from fxt_offboard.mavlink.px4 import Main
-from sitl.autopilot.failure_detector import LOCKDOWN_TEXT, TERMINATE_TEXT, Hysteresis
+from sitl.autopilot.failure_detector import LOCKDOWN_TEXT, TERMINATE_TEXT
 
 from sitl_bench import ATT_Q_MASK, HOVER_CTRL, Bench, of_type, whole_texts
 
