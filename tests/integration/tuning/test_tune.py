@@ -148,9 +148,13 @@ def test_a_study_killed_mid_way_resumes_from_sqlite_with_its_finished_trials_kep
 
 
 def _safe_finished(db: Path) -> list:
+    import sqlalchemy.exc
+
     try:
         return _finished(db, "bc-tiny")
     except KeyError:  # the study is not created yet
+        return []
+    except sqlalchemy.exc.IntegrityError:  # the schema being created by the tune process at this very moment
         return []
 
 
