@@ -18,13 +18,14 @@ for good. :meth:`Heartbeat.ask` closes that gap: it beats the queued (WAITING) t
 sampler then draws its parameters as for any trial), so that the trial is RUNNING only once it has
 a beat. A process killed before the ask leaves a WAITING trial, which the next ask starts.
 
-:data:`GRACE_PERIOD_S` = 3 s: a killed process's trials are failed once a study on the same
-database checks 3-5 s after its last beat (when it is opened, before each trial it asks and when it
-ends: a resumed study fails them before it finishes, since it takes longer than that to start its
-cluster and fly a trial); a live process is failed only if it records no beat for 3 s (three
-beats missed), and then loses only that trial (:func:`fxt_offboard.tuning.study.run_study` flies
-another in its place). Failed trials do not count towards the budget, and their gains are not
-flown again: the sampler draws new ones.
+:data:`GRACE_PERIOD_S` = 30 s: a killed process's trials are failed once a study on the same
+database checks 30-32 s after its last beat (when it is opened, before each trial it asks and when
+it ends). A live process is failed only if it records no beat for 30 s, and then loses only that
+trial (:func:`fxt_offboard.tuning.study.run_study` flies another in its place). The grace was 3 s:
+four studies run at once on one SQLite file of a 2-core machine (eight Dask workers) then failed 494
+trials of one live study as stale, one after another, because its beats waited behind the other
+processes' writes for SQLite's lock longer than that. Failed trials do not count towards the
+budget, and their gains are not flown again: the sampler draws new ones.
 """
 
 from __future__ import annotations
@@ -43,7 +44,7 @@ __all__ = ["HEARTBEAT_INTERVAL_S", "GRACE_PERIOD_S", "heartbeat_storage", "fail_
 log = logging.getLogger(__name__)
 
 HEARTBEAT_INTERVAL_S = 1  # Optuna takes whole seconds
-GRACE_PERIOD_S = 3
+GRACE_PERIOD_S = 30  # seconds without a beat (a 3 s grace failed live trials: see the docstring)
 
 
 def _stale(study: optuna.Study, trial: FrozenTrial) -> None:

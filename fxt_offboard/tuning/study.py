@@ -8,7 +8,7 @@ flies only the rest. A trial with a run that diverged or could not be flown is p
 other batches cancelled) with the objective of its runs so far as its value, so the sampler still
 learns from it. The first trial of a new study is the training profile's own gains, when the
 search space can express them. Trials left running by a killed process are failed by Optuna's
-heartbeat (:mod:`fxt_offboard.tuning.heartbeat`, grace period 3 s).
+heartbeat (:mod:`fxt_offboard.tuning.heartbeat`, grace period 30 s).
 """
 
 from __future__ import annotations

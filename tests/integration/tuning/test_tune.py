@@ -20,6 +20,7 @@ from optuna.trial import TrialState
 from fxt_offboard.campaign.runner import fly_specs
 from fxt_offboard.campaign.spec import load_campaign
 from fxt_offboard.control.gains import load_profile
+from fxt_offboard.tuning.heartbeat import GRACE_PERIOD_S
 from fxt_offboard.tuning.objective import objective, training_specs
 from fxt_offboard.tuning.study import campaign_sha256
 
@@ -115,7 +116,7 @@ def test_a_tiny_study_end_to_end_writes_a_profile_that_loads_and_flies_its_recor
 
 
 @pytest.mark.timeout(300)
-def test_a_study_killed_mid_way_resumes_from_sqlite_with_its_finished_trials_kept(tmp_path):
+def test_a_study_killed_mid_way_resumes_from_sqlite_with_its_finished_trials_kept(tmp_path, age_heartbeats):
     (tmp_path / "tiny.toml").write_text(TINY)
     db = tmp_path / "tune.db"
     cmd = [sys.executable, "-m", "fxt_offboard.cli", "tune", "bc", "--train", "tiny.toml", "--workers", "1",
@@ -134,6 +135,7 @@ def test_a_study_killed_mid_way_resumes_from_sqlite_with_its_finished_trials_kep
         p.wait(timeout=20)
     before = {t.number: (t.value, t.params) for t in _finished(db, "bc-tiny")}
     assert 3 <= len(before) < 200
+    age_heartbeats(db, GRACE_PERIOD_S + 2)  # (and the grace period passed since its last beats)
     # When the same command is run again with a budget of two more trials
     r = subprocess.run([*cmd, "--trials", str(len(before) + 2)], cwd=tmp_path, capture_output=True, text=True,
                        timeout=150)

@@ -5,32 +5,17 @@ runs, so no moment of a kill leaves a running trial that can never be failed."""
 
 from __future__ import annotations
 
-import sqlite3
-from datetime import datetime, timedelta
-from pathlib import Path
-
 import optuna
 from optuna.trial import TrialState
 
 from fxt_offboard.tuning.heartbeat import GRACE_PERIOD_S, HEARTBEAT_INTERVAL_S, Heartbeat, fail_stale, heartbeat_storage
 
 
-def _age_heartbeats(db: Path, seconds: float) -> None:
-    """Every heartbeat Optuna recorded in ``db`` made ``seconds`` older (as if that time had passed)."""
-    with sqlite3.connect(db) as con:
-        rows = con.execute("SELECT trial_heartbeat_id, heartbeat FROM trial_heartbeats").fetchall()
-        assert rows
-        for hid, when in rows:
-            then = datetime.fromisoformat(when) - timedelta(seconds=seconds)
-            con.execute("UPDATE trial_heartbeats SET heartbeat = ? WHERE trial_heartbeat_id = ?",
-                        (then.isoformat(sep=" "), hid))
-
-
 def _states(study: optuna.Study) -> dict[int, str]:
     return {t.number: t.state.name for t in study.get_trials(deepcopy=False)}
 
 
-def test_a_live_trial_keeps_running_and_a_dead_ones_is_failed_after_the_grace_period(tmp_path):
+def test_a_live_trial_keeps_running_and_a_dead_ones_is_failed_after_the_grace_period(tmp_path, age_heartbeats):
     url = f"sqlite:///{tmp_path / 'hb.db'}"
     storage = heartbeat_storage(url)
     study = optuna.create_study(study_name="s", storage=storage)
@@ -47,7 +32,7 @@ def test_a_live_trial_keeps_running_and_a_dead_ones_is_failed_after_the_grace_pe
         assert live.suggest_float("x", 0.0, 1.0) == 0.5 and 0.0 <= fresh.suggest_float("x", 0.0, 1.0) <= 1.0
         # When the grace period has passed (every beat recorded so far made older than it, in the
         # database, instead of waiting), the live trials beaten since as the thread beats them
-        _age_heartbeats(tmp_path / "hb.db", GRACE_PERIOD_S + 2 * HEARTBEAT_INTERVAL_S)
+        age_heartbeats(tmp_path / "hb.db", GRACE_PERIOD_S + 2 * HEARTBEAT_INTERVAL_S)
         assert hb.beat()
         # and a study on the same database checks for stale trials
         other = optuna.load_study(study_name="s", storage=heartbeat_storage(url))
