@@ -4,9 +4,10 @@ engine's Dask client with several trials in flight; the study in a database (SQL
 any SQLAlchemy URL) so that an interrupted study resumes with every finished trial kept.
 
 The budget is the number of finished trials (complete or pruned) in the study: a resumed study
-flies only the rest. A trial with a run that diverged or could not be flown is pruned at once (its
-other batches cancelled) with the objective of its runs so far as its value, so the sampler still
-learns from it. The first trial of a new study is the training profile's own gains, when the
+flies only the rest. Under the mean risk, a trial with a run that was not flown (lost, diverged,
+refused) is pruned at once (its other batches cancelled) with the objective of its runs so far as
+its value, so the sampler still learns from it; under a tail risk every trial flies all its runs
+(:func:`prunes`), since the tail of a part is not the tail of the whole. The first trial of a new study is the training profile's own gains, when the
 search space can express them. Trials left running by a killed process are failed by Optuna's
 heartbeat (:mod:`fxt_offboard.tuning.heartbeat`, grace period 30 s).
 """
@@ -37,7 +38,7 @@ from fxt_offboard.tuning.objective import FAILURE_COST, SAT_WEIGHT, objective, r
 from fxt_offboard.tuning.schema import SearchSpace
 
 __all__ = ["TuneConfig", "TrialReport", "TuneResult", "open_study", "run_study", "check_storage", "campaign_sha256",
-           "SAMPLERS", "finished_trials"]
+           "SAMPLERS", "finished_trials", "prunes"]
 
 log = logging.getLogger(__name__)
 
@@ -292,6 +293,15 @@ def run_study(cfg: TuneConfig, client: Client, study: optuna.Study | None = None
     return TuneResult(study, finished_trials(study), flown, time.perf_counter() - t0)
 
 
+def prunes(risk: str, rows: Any) -> bool:
+    """Whether a batch's rows end their trial early: under the mean risk, a run not flown (its cost
+    already lifts the mean for good); under cvar10 never: the worst tenth of the runs flown so far
+    is 10 (:data:`~fxt_offboard.tuning.objective.FAILURE_COST`) for every trial with a failure
+    among its first ten runs, which leaves the sampler nothing to tell such trials apart (on the
+    stratified training set 9 of the first 10 AFxTDOBC trials were pruned, each at exactly 10)."""
+    return risk == "mean" and any(run_failed(r) for r in rows)
+
+
 def _collect(study: optuna.Study, fut: Any, rows: Any, owner: dict, pending: dict,
              hb: Heartbeat) -> TrialReport | None:
     """One finished flight batch: its trial told once all its batches are in (or pruned at its
@@ -305,7 +315,7 @@ def _collect(study: optuna.Study, fut: Any, rows: Any, owner: dict, pending: dic
         raise exc.with_traceback(tb)
     p.rows.extend(rows)
     p.left -= 1
-    bad = any(run_failed(r) for r in rows)
+    bad = prunes(p.risk, rows)
     if not (bad or p.left == 0):
         return None
     del pending[p.trial.number]

@@ -14,6 +14,7 @@ from fxt_offboard.cli.main import main
 from fxt_offboard.control.gains import bundled_profiles, load_profile, profile_path
 from fxt_offboard.tuning.objective import FAILURE_COST, SAT_WEIGHT, objective, run_cost, training_specs
 from fxt_offboard.tuning.profile_file import tuned_profile, write_profile
+from fxt_offboard.tuning.study import prunes
 
 TINY = """
 [campaign]
@@ -119,3 +120,11 @@ def test_the_cvar10_risk_is_the_mean_of_the_worst_tenth_of_the_runs():
     assert objective(rows[:5], "cvar10").value == pytest.approx(max(run_cost(r) for r in rows[:5]))
     with pytest.raises(ValueError, match="risk"):
         objective(rows, "worst")
+
+
+def test_a_lost_run_prunes_its_trial_under_the_mean_risk_only():
+    # Given a batch with a lost run and one flown to the end
+    lost, flown = [{**ROW, "outcome": "lost_control"}, ROW], [ROW, ROW]
+    # Then the mean risk ends that trial at once, and cvar10 flies it to the end (its tail needs every run)
+    assert prunes("mean", lost) and not prunes("mean", flown)
+    assert not prunes("cvar10", lost) and not prunes("cvar10", flown)
