@@ -3,13 +3,14 @@ each trial the training campaign's runs with the trial's gains, flown as batches
 engine's Dask client with several trials in flight; the study in a database (SQLite by default,
 any SQLAlchemy URL) so that an interrupted study resumes with every finished trial kept.
 
-The budget is the number of finished trials (complete or pruned) in the study: a resumed study
-flies only the rest. Under the mean risk, a trial with a run that was not flown (lost, diverged,
-refused) is pruned at once (its other batches cancelled) with the objective of its runs so far as
-its value, so the sampler still learns from it; under a tail risk every trial flies all its runs
-(:func:`prunes`), since the tail of a part is not the tail of the whole. The first trial of a new study is the training profile's own gains, when the
-search space can express them. Trials left running by a killed process are failed by Optuna's
-heartbeat (:mod:`fxt_offboard.tuning.heartbeat`, grace period 30 s).
+The budget is the number of finished trials (complete or pruned) in the study: a resumed study flies
+only the rest. Under the mean risk, a trial with a run that was not flown (lost, diverged, refused)
+is pruned at once (its other batches cancelled) with the objective of its runs so far as its value,
+so the sampler still learns from it; under a tail risk every trial flies all its runs
+(:func:`prunes`), since the tail of a part is not the tail of the whole. The first trial of a new
+study is the training profile's own gains, when the search space can express them. Trials left
+running by a killed process are failed by Optuna's heartbeat (:mod:`fxt_offboard.tuning.heartbeat`,
+grace period 30 s).
 """
 
 from __future__ import annotations
