@@ -143,9 +143,10 @@ def _t_from_label(results: Mapping[str, Mapping[str, Any]]) -> tuple[str, str]:
     return "t>=t_from", "window"
 
 
-def _columns(step_stat: str) -> tuple[tuple[str, Callable[[Mapping[str, Any]], str]], ...]:
-    """(header template, cell function) of every column after the controller name."""
-    return (
+def _columns(step_stat: str, timing: bool) -> tuple[tuple[str, Callable[[Mapping[str, Any]], str]], ...]:
+    """(header template, cell function) of every column after the controller name; the wall time's
+    column last, only with ``timing`` (a machine's figure, not the flight's)."""
+    cols: tuple[tuple[str, Callable[[Mapping[str, Any]], str]], ...] = (
         ("RMSE {tf} x/y/z/yaw", lambda m: _axes(m.get("rmse"), ".3f")),
         ("RMSE {win}", lambda m: _axes(m.get("rmse_window"), ".3f")),
         ("max|e| {win}", lambda m: _axes(m.get("max_abs_window"), ".3f")),
@@ -155,8 +156,8 @@ def _columns(step_stat: str) -> tuple[tuple[str, Callable[[Mapping[str, Any]], s
         ("rotor dev / |dOm/dt| / sat", _effort),
         ("obs err tr/rot", _observer_error),
         ("obs conv tr/rot [s]", _convergence),
-        ("wall [s] / RTF", _timing),
     )
+    return cols + ((("wall [s] / RTF", _timing),) if timing else ())
 
 
 def _band_label(results: Mapping[str, Mapping[str, Any]]) -> float:
@@ -167,8 +168,8 @@ def _band_label(results: Mapping[str, Mapping[str, Any]]) -> float:
     return 2.0
 
 
-def metrics_rows(results: Mapping[str, Mapping[str, Any]],
-                 step_stat: str = "worst") -> tuple[list[str], list[list[str]]]:
+def metrics_rows(results: Mapping[str, Mapping[str, Any]], step_stat: str = "worst",
+                 timing: bool = True) -> tuple[list[str], list[list[str]]]:
     """Header and one row of cell strings per controller (shared by the text and Markdown tables).
 
     Columns (those of docs/paper_steps-paper.md): RMSE over t >= t_from x/y/z/yaw [m, rad]; RMSE and max
@@ -176,14 +177,13 @@ def metrics_rows(results: Mapping[str, Mapping[str, Any]],
     ``step_stat`` (:data:`STEP_STATS`), ``*`` when a step never settled; largest overshoot [%];
     rotor RMS deviation from hover [rad/s] / mean |dOmega/dt| [rad/s^2] / saturated ticks [%]; observer
     relative RMS error in the window (trans/rot, all axes); slowest-axis 20 % convergence time
-    (trans/rot) [s] with the T_ob bound; wall time [s] and
-    real-time factor.
+    (trans/rot) [s] with the T_ob bound; wall time [s] and real-time factor (with ``timing``).
     """
     if step_stat not in STEP_STATS:
         raise ValueError(f"step_stat must be one of {sorted(STEP_STATS)}, got {step_stat!r}")
     tf, win = _t_from_label(results)
     labels = {"tf": tf, "win": win, "band": _band_label(results), "stat": step_stat}
-    columns = _columns(step_stat)
+    columns = _columns(step_stat, timing)
     header = ["controller"] + [label.format(**labels) for label, _ in columns]
     rows = [[str(name)] + [cell(m) for _, cell in columns] for name, m in results.items()]
     return header, rows
@@ -207,9 +207,10 @@ def _md(cell: str) -> str:
     return cell.replace("|", "\\|").replace("*", "\\*")
 
 
-def metrics_markdown(results: Mapping[str, Mapping[str, Any]], step_stat: str = "worst") -> str:
+def metrics_markdown(results: Mapping[str, Mapping[str, Any]], step_stat: str = "worst",
+                     timing: bool = True) -> str:
     """The same table as :func:`metrics_table` in GitHub Markdown (``*`` and ``|`` escaped)."""
-    header, rows = metrics_rows(results, step_stat)
+    header, rows = metrics_rows(results, step_stat, timing)
     out = ["| " + " | ".join(_md(c) for c in header) + " |",
            "|" + "|".join("---" for _ in header) + "|"]
     out += ["| " + " | ".join(_md(c) for c in r) + " |" for r in rows]

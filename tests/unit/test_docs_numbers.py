@@ -1,0 +1,79 @@
+"""The numbers of docs/*.md are the code's (docs/regen.py): every generated block is what its code
+computes today, every stored campaign was flown from today's campaign file, and a sample of each
+stored campaign's runs flown again gives the stored rows, so a change that moves a documented
+number fails here until `python docs/regen.py` (or `--fly NAME`) has been run."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import shutil
+import sys
+from pathlib import Path
+
+import pytest
+
+from fxt_offboard.campaign.runner import fly_specs
+from fxt_offboard.campaign.spec import expand
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def _regen():
+    spec = importlib.util.spec_from_file_location("docs_regen", REPO / "docs" / "regen.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod  # (dataclasses look their module up)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+regen = _regen()
+
+
+@pytest.mark.slow
+def test_every_generated_block_of_docs_is_current():
+    assert regen.stale_data() == []
+    assert regen.regenerate(write=False) == []
+
+
+def test_a_number_edited_by_hand_in_a_block_is_found_and_rewritten(tmp_path):
+    # Given a page whose bounded-time table has one number changed by hand
+    page = tmp_path / "campaigns.md"
+    shutil.copyfile(REPO / "docs" / "campaigns.md", page)
+    text = page.read_text()
+    start = text.index("<!-- regen campaigns.bounded_time -->")
+    row = text.index("| AFxTDOBC, saturation_aware | 64 / 0", start)
+    page.write_text(text[:row] + text[row:].replace("| 64 / 0", "| 63 / 1", 1))
+    # Then the check names that block, and a rewrite restores the page
+    assert regen.regenerate(write=False, pages=[page]) == ["campaigns.md: campaigns.bounded_time"]
+    assert regen.regenerate(write=True, pages=[page]) == ["campaigns.md: campaigns.bounded_time"]
+    assert page.read_text() == text
+    # and a block the script does not know is refused by name
+    page.write_text("<!-- regen no.such -->\n| 1 |\n<!-- /regen -->\n")
+    with pytest.raises(SystemExit, match=r"unknown block 'no\.such'"):
+        regen.regenerate(write=False, pages=[page])
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, float) and isinstance(b, float):
+        return (math.isnan(a) and math.isnan(b)) or a == b or math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-12)
+    return a == b
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(regen.CAMPAIGNS))
+def test_a_sample_of_a_stored_campaign_flown_again_gives_its_stored_rows(name):
+    camp = regen.campaign(name)
+    table = regen.stored(name)
+    rows = table.to_pylist()
+    # (the first, last and two middle runs, and the first run of each outcome but flown)
+    picks = {0, len(rows) // 3, 2 * len(rows) // 3, len(rows) - 1}
+    for kind in sorted({r["outcome"] for r in rows} - {"flown"}):
+        picks.add(next(i for i, r in enumerate(rows) if r["outcome"] == kind))
+    specs = expand(camp)
+    again = fly_specs(camp, [specs[rows[i]["run"]] for i in sorted(picks)])
+    for i, new in zip(sorted(picks), again):
+        old = rows[i]
+        differ = [k for k in old if k in new and not _same(old[k], new[k])]
+        assert not differ, f"run {old['run']}: {[(k, old[k], new[k]) for k in differ[:5]]}"
