@@ -27,7 +27,7 @@ import shutil
 import sys
 import tempfile
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -38,9 +38,20 @@ DOCS = Path(__file__).resolve().parent
 DATA = DOCS / "data"
 MARK = re.compile(r"(<!-- regen (?P<name>[\w.-]+) -->\n)(?P<body>.*?)(<!-- /regen -->)", re.S)
 
-# The bundled campaigns whose rows are stored in docs/data (name: what the stored file is for)
-CAMPAIGNS = {
-    "bounded_time": "docs/campaigns.md, Bounded time",
+@dataclass(frozen=True)
+class Stored:
+    """A bundled campaign whose rows docs/data keeps: the page that uses it, and the figures of its
+    report (``fxt campaign``'s) that docs/campaigns/ shows, as {file in docs/campaigns: report file}."""
+
+    used_by: str
+    figures: Mapping[str, str] = field(default_factory=dict)
+
+
+CAMPAIGNS: Mapping[str, Stored] = {
+    "bounded_time": Stored("docs/campaigns.md, Bounded time"),
+    "fxt_settling": Stored("docs/campaigns.md, Settling: claim (a)",
+                           {"settling_vs_step.png": "settling_vs_step.png"}),
+    "disturbance_frequency": Stored("docs/campaigns.md, Disturbance frequency"),
 }
 
 
@@ -64,7 +75,9 @@ def stored_digest(name: str) -> str | None:
 
 
 def fly(name: str, quiet: bool = False) -> None:
-    """Fly the bundled campaign ``name`` and store its rows and its digest in docs/data."""
+    """Fly the bundled campaign ``name``; store its rows and its digest in docs/data, and its figures
+    that docs/campaigns/ shows."""
+    from fxt_offboard.campaign.report import campaign_report
     from fxt_offboard.campaign.runner import RUNS, run_campaign
 
     camp = campaign(name)
@@ -77,9 +90,14 @@ def fly(name: str, quiet: bool = False) -> None:
         res = run_campaign(camp, Path(tmp) / name, progress=progress)
         DATA.mkdir(exist_ok=True)
         shutil.copyfile(res.out / RUNS, DATA / f"{name}.parquet")
+        figures = CAMPAIGNS[name].figures
+        if figures:
+            campaign_report(camp, res.out)
+            for doc_file, report_file in figures.items():
+                shutil.copyfile(res.out / report_file, DOCS / "campaigns" / doc_file)
     (DATA / f"{name}.json").write_text(json.dumps(
         {"campaign": f"missions/campaigns/{name}.toml", "campaign_digest": camp.digest, "runs": res.runs,
-         "used_by": CAMPAIGNS[name], "regenerate": f"python docs/regen.py --fly {name}"}, indent=1) + "\n")
+         "used_by": CAMPAIGNS[name].used_by, "regenerate": f"python docs/regen.py --fly {name}"}, indent=1) + "\n")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -97,6 +115,69 @@ def _col(t: pa.Table, key: str) -> np.ndarray:
     return np.asarray(t.column(key).to_numpy(zero_copy_only=False))
 
 
+_LAW = {"afxtdobc": "AFxTDOBC", "esobc": "ESOBC", "ftbc": "FTBC", "bc": "BC"}
+_PROFILE = {"recommended": "R", "paper": "P", "saturation_aware": "saturation_aware"}
+
+
+def _raw_settling(t: pa.Table) -> tuple[np.ndarray, np.ndarray]:
+    """Each run's raw 3-D settling time [s] (NaN when it did not settle or was not flown) and
+    whether it was flown."""
+    flown = _col(t, "outcome") == "flown"
+    settled = flown & (_col(t, "settled_raw_pos") == True)  # noqa: E712 (an object column: None where unscored)
+    return np.where(settled, _col(t, "settling_raw_s_pos").astype(float), np.nan), flown
+
+
+def _worst(ts: np.ndarray, flown: np.ndarray, m: np.ndarray) -> str:
+    """The worst settling time of the runs in ``m``; "lost" or "not settled" when one of them was."""
+    if not np.all(flown[m]):
+        return "lost"
+    if np.any(np.isnan(ts[m])):
+        return "not settled"
+    return f"{np.max(ts[m]):.2f}"
+
+
+def _settling_worst() -> str:
+    """docs/campaigns.md "Settling": the worst raw settling time over the 8 diagonals, without
+    disturbance, per step size, for each law with profile R and AFxTDOBC with P and saturation_aware."""
+    t = stored("fxt_settling")
+    ts, flown = _raw_settling(t)
+    ctrl, prof = _col(t, "controller"), _col(t, "profile")
+    calm = _col(t, "mission.scenario.disturbances[1].scale") == 0
+    size = np.round(_col(t, "step_size_pos").astype(float), 3)
+    cols = [(c, "recommended") for c in _LAW] + [("afxtdobc", "paper"), ("afxtdobc", "saturation_aware")]
+    lines = ["| step [m] | " + " | ".join(f"{_LAW[c]} ({_PROFILE[p]})" for c, p in cols) + " |",
+             "|---|" + "---|" * len(cols)]
+    for d in sorted(set(size)):
+        cells = [_worst(ts, flown, calm & (size == d) & (ctrl == c) & (prof == p)) for c, p in cols]
+        lines.append(f"| {d:.3g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _settling_summary() -> str:
+    """docs/campaigns.md "Settling": per law, profile and disturbance, the worst raw settling time
+    from 0.1, 1 and 10 m, its growth from 1 to 10 m, the worst raw overshoot of the 1-10 m steps
+    and the runs lost."""
+    t = stored("fxt_settling")
+    ts, flown = _raw_settling(t)
+    ctrl, prof = _col(t, "controller"), _col(t, "profile")
+    gust = _col(t, "mission.scenario.disturbances[1].scale") > 0
+    size = np.round(_col(t, "step_size_pos").astype(float), 3)
+    over = _col(t, "overshoot_raw_pct_pos").astype(float)
+    lines = ["| controller | profile | disturbance | t(0.1 m) | t(1 m) | t(10 m) | t(10)/t(1) "
+             "| overshoot, 1-10 m | lost |", "|---|---|---|---|---|---|---|---|---|"]
+    for dist in (False, True):
+        for p in ("recommended", "paper", "saturation_aware"):
+            for c in _LAW:
+                m = (ctrl == c) & (prof == p) & (gust == dist)
+                t01, t1, t10 = (_worst(ts, flown, m & (size == d)) for d in (0.1, 1.0, 10.0))
+                ratio = f"{float(t10) / float(t1):.2f}" if "." in t10 and "." in t1 else "-"
+                big = m & flown & (size >= 1.0)
+                os_ = f"{np.nanmax(over[big]):.1f} %" if np.any(big) else "-"
+                lines.append(f"| {_LAW[c]} | {_PROFILE[p]} | {'(4.1)' if dist else 'none'} | {t01} | {t1} | {t10} "
+                             f"| {ratio} | {os_} | {np.sum(m & ~flown)} |")
+    return "\n".join(lines) + "\n"
+
+
 def _bounded_time() -> str:
     """docs/campaigns.md "Bounded time": per law and profile, the runs settled and lost with and
     without (4.1), the flown runs whose raw overshoot passes 5 % (without and with (4.1)), the
@@ -105,9 +186,8 @@ def _bounded_time() -> str:
     t = stored("bounded_time")
     ctrl, prof = _col(t, "controller"), _col(t, "profile")
     dist = _col(t, "mission.scenario.disturbances[1].scale") > 0
-    flown = _col(t, "outcome") == "flown"
-    settled = flown & (_col(t, "settled_raw_pos") == True)  # noqa: E712 (an object column: None where unscored)
-    ts = np.where(settled, _col(t, "settling_raw_s_pos").astype(float), np.nan)
+    ts, flown = _raw_settling(t)
+    settled = ~np.isnan(ts)
     tmin = _col(t, "t_min_s_pos").astype(float)
     over = np.nan_to_num(_col(t, "overshoot_raw_pct_pos").astype(float)) > 5.0
     big = _col(t, "step_size_pos").astype(float) >= 5.0
@@ -115,7 +195,7 @@ def _bounded_time() -> str:
              "| raw overshoot > 5 %: none / (4.1) | `c` [s] | settling / `t_min`, steps of 5 m or more |",
              "|---|---|---|---|---|---|"]
     for p in ("saturation_aware", "recommended"):
-        for c in ("afxtdobc", "esobc", "ftbc", "bc"):
+        for c in _LAW:
             if p != "recommended" and c != "afxtdobc":
                 continue
             m = (ctrl == c) & (prof == p)
@@ -131,7 +211,6 @@ def _bounded_time() -> str:
     return "\n".join(lines) + "\n"
 
 
-_LAW = {"afxtdobc": "AFxTDOBC", "esobc": "ESOBC", "ftbc": "FTBC", "bc": "BC"}
 
 
 @dataclass(frozen=True)
@@ -144,6 +223,8 @@ BLOCKS: Mapping[str, Block] = {
     "paper_steps.paper": Block(lambda: _paper_steps("paper")),
     "paper_steps.recommended": Block(lambda: _paper_steps("recommended")),
     "campaigns.bounded_time": Block(_bounded_time, ("bounded_time",)),
+    "campaigns.settling_worst": Block(_settling_worst, ("fxt_settling",)),
+    "campaigns.settling_summary": Block(_settling_summary, ("fxt_settling",)),
 }
 
 

@@ -105,41 +105,55 @@ def _safe(key: str) -> str:
     return "".join(c if c.isalnum() else "_" for c in key).strip("_")
 
 
-def _settled(table: pa.Table) -> np.ndarray:
-    if "settled_pos" not in table.column_names:
+def _settled(table: pa.Table, key: str) -> np.ndarray:
+    if key not in table.column_names:
         return np.ones(table.num_rows, dtype=bool)
-    return np.array([v is True for v in table.column("settled_pos").to_pylist()], dtype=bool)
+    return np.array([v is True for v in table.column(key).to_pylist()], dtype=bool)
 
 
-def _settling_panel(ax, table, case, size, t, settled, bound_s):
+def _settling_columns(table: pa.Table) -> tuple[str, str]:
+    """(time, settled) of the settling a figure shows: the raw 3-D error's (design §13.7), or the
+    per-axis step metric's of design §13 in a table made before the raw one existed."""
+    if "settling_raw_s_pos" in table.column_names:
+        return "settling_raw_s_pos", "settled_raw_pos"
+    return "settling_s_pos", "settled_pos"
+
+
+def _settling_panel(ax, table, case, size, t, settled, bound_s, ylabel):
     """One profile and case: each controller's worst settling time per step size (a size where any
     run did not settle is left out), BC's logarithmic fit and the fixed-time bound."""
     ctrl = np.array(table.column("controller").to_pylist())
+    shown = 0
     for name in dict.fromkeys(ctrl[case]):
         m = case & (ctrl == name) & np.isfinite(size)
         sizes = np.unique(size[m])
         worst = np.array([np.max(t[m & (size == s)]) if settled[m & (size == s)].all() else np.nan for s in sizes])
         line, = ax.plot(sizes, worst, "o-", label=name)
         fin = np.isfinite(worst)
+        shown += int(fin.sum())
         if name == "bc" and fin.sum() >= 2:  # t = t0 + tau ln(e0): an exponential law's growth, fitted
             tau, t0 = np.polyfit(np.log(sizes[fin]), worst[fin], 1)
             ax.plot(sizes, t0 + tau * np.log(sizes), ":", color=line.get_color(),
                     label=f"bc fit {t0:.2f} + {tau:.2f} ln(e0) s")
     if bound_s is not None and math.isfinite(bound_s):
         ax.axhline(bound_s, color="k", ls="--", lw=1, label=f"fixed-time bound {bound_s:.2f} s")
-    ax.set_xscale("log")
+    if shown:
+        ax.set_xscale("log")
+    else:  # (no size where every run settled: nothing to draw on a log scale)
+        ax.text(0.5, 0.5, "no size where every run settled", transform=ax.transAxes, ha="center", fontsize=8)
     ax.set_xlabel("step size |e0| [m]")
-    ax.set_ylabel("worst settling time [s]")
+    ax.set_ylabel(ylabel)
     ax.legend(fontsize=7)
 
 
 def _settling(table: pa.Table, keys: Sequence[str], out: Path, bounds: dict[str, float | None]) -> Path | None:
     """Settling time against the step size: one column of panels per profile, one row per case
     (e.g. with and without the disturbance), the worst run per size and controller."""
-    size, t = column(table, "step_size_pos"), column(table, "settling_s_pos")
+    t_key, settled_key = _settling_columns(table)
+    size, t = column(table, "step_size_pos"), column(table, t_key)
     if np.unique(size[np.isfinite(size)]).size < 3:
         return None
-    ok, settled = _ok(table), _settled(table)
+    ok, settled = _ok(table), _settled(table, settled_key)
     settled &= ok & np.isfinite(t)
     profiles = list(dict.fromkeys(table.column("profile").to_pylist()))
     prof = np.array(table.column("profile").to_pylist())
@@ -148,7 +162,8 @@ def _settling(table: pa.Table, keys: Sequence[str], out: Path, bounds: dict[str,
     axs = fig.subplots(len(cases), len(profiles), squeeze=False, sharey=True)
     for i, (label, case) in enumerate(cases):
         for j, p in enumerate(profiles):
-            _settling_panel(axs[i][j], table, case & (prof == p), size, t, settled, bounds.get(p))
+            _settling_panel(axs[i][j], table, case & (prof == p), size, t, settled, bounds.get(p),
+                            "worst settling time [s]" + (", raw 3-D error" if t_key.startswith("settling_raw") else ""))
             axs[i][j].set_title(f"{p} {label}".strip(), fontsize=9)
     fig.tight_layout()
     path = out / "settling_vs_step.png"
