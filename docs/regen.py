@@ -51,7 +51,8 @@ CAMPAIGNS: Mapping[str, Stored] = {
     "bounded_time": Stored("docs/campaigns.md, Bounded time"),
     "fxt_settling": Stored("docs/campaigns.md, Settling: claim (a)",
                            {"settling_vs_step.png": "settling_vs_step.png"}),
-    "disturbance_frequency": Stored("docs/campaigns.md, Disturbance frequency"),
+    "disturbance_frequency": Stored("docs/campaigns.md, Disturbance frequency", {
+        "rmse_vs_force_frequency.png": "rmse_vs_mission_scenario_disturbances_1__freq_scale.png"}),
 }
 
 
@@ -178,6 +179,29 @@ def _settling_summary() -> str:
     return "\n".join(lines) + "\n"
 
 
+def _frequency(kind: str) -> str:
+    """docs/campaigns.md "Disturbance frequency": per frequency f (the force's freq_scale x 2 Hz,
+    the moment's x 1/6 Hz: the same f), each law's error and the two observers' relative errors,
+    with the force alone (window position RMSE, the translational observer) or the moment alone
+    (attitude RMSE over t >= t_from, the rotational observer)."""
+    t = stored("disturbance_frequency")
+    ctrl = _col(t, "controller")
+    on = _col(t, f"mission.scenario.disturbances[{1 if kind == 'force' else 0}].scale") > 0
+    f = np.round(2.0 * _col(t, "mission.scenario.disturbances[1].freq_scale").astype(float), 12)
+    if kind == "force":
+        err = np.sqrt(sum(_col(t, f"rmse_window_{a}").astype(float) ** 2 for a in "xyz"))
+        obs = _col(t, "observer_trans_rel_rms_error_window_all")
+    else:
+        err = np.sqrt(sum(_col(t, f"attitude_rmse_{a}").astype(float) ** 2 for a in ("roll", "pitch", "yaw")))
+        obs = _col(t, "observer_rot_rel_rms_error_window_all")
+    lines = ["| f [Hz] | AFxTDOBC | ESOBC | FTBC | BC | AFxTDO error | ESO error |", "|---|---|---|---|---|---|---|"]
+    for fi in sorted(set(f[on])):
+        cell = {c: np.flatnonzero(on & (f == fi) & (ctrl == c))[0] for c in _LAW}
+        cells = [f"{err[cell[c]]:.3g}" for c in _LAW] + [f"{float(obs[cell[c]]):.3g}" for c in ("afxtdobc", "esobc")]
+        lines.append(f"| {fi:.3g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
 def _bounded_time() -> str:
     """docs/campaigns.md "Bounded time": per law and profile, the runs settled and lost with and
     without (4.1), the flown runs whose raw overshoot passes 5 % (without and with (4.1)), the
@@ -225,6 +249,8 @@ BLOCKS: Mapping[str, Block] = {
     "campaigns.bounded_time": Block(_bounded_time, ("bounded_time",)),
     "campaigns.settling_worst": Block(_settling_worst, ("fxt_settling",)),
     "campaigns.settling_summary": Block(_settling_summary, ("fxt_settling",)),
+    "campaigns.frequency_force": Block(lambda: _frequency("force"), ("disturbance_frequency",)),
+    "campaigns.frequency_moment": Block(lambda: _frequency("moment"), ("disturbance_frequency",)),
 }
 
 
