@@ -21,11 +21,13 @@ number in docs fails the suite until this script has been run.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import re
 import shutil
 import sys
 import tempfile
+import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -105,11 +107,34 @@ def fly(name: str, quiet: bool = False) -> None:
 # Blocks
 
 
-def _paper_steps(profile: str) -> str:
-    from fxt_offboard.analysis.report import metrics_markdown
+@functools.cache
+def _paper_flights(profile: str) -> Mapping[str, Mapping]:
+    """Every law's metrics on the paper mission (100 s, 250 Hz control) with ``profile``."""
     from fxt_offboard.analysis.study import simulate
 
-    return metrics_markdown(simulate("paper_steps", "all", profile).metrics, "mean", timing=False)
+    return simulate("paper_steps", "all", profile).metrics
+
+
+def _paper_steps(profile: str) -> str:
+    from fxt_offboard.analysis.report import metrics_markdown
+
+    return metrics_markdown(_paper_flights(profile), "mean", timing=False)
+
+
+def _results_window() -> str:
+    """docs/results.md: the disturbance-window RMSE of the paper mission per law, profiles P and R,
+    today's 250 Hz flights beside the reference figures (docs/data/paper_reference.toml)."""
+    ref = tomllib.loads((DATA / "paper_reference.toml").read_text())["window_rmse"]
+    lines = ["| controller | profile P, ours (250 Hz) | profile P, reference (1 kHz) | profile R, ours (250 Hz) "
+             "| profile R, reference (1 kHz) |", "|---|---|---|---|---|"]
+    for c in _LAW:
+        cells = []
+        for p in ("paper", "recommended"):
+            w = _paper_flights(p)[c]["rmse_window"]
+            cells += [" / ".join(f"{w[a]:.4f}" for a in ("x", "y", "z", "yaw")),
+                      " / ".join(f"{v:.3f}" for v in ref[p][c])]
+        lines.append(f"| {_LAW[c]} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 def _col(t: pa.Table, key: str) -> np.ndarray:
@@ -246,6 +271,7 @@ class Block:
 BLOCKS: Mapping[str, Block] = {
     "paper_steps.paper": Block(lambda: _paper_steps("paper")),
     "paper_steps.recommended": Block(lambda: _paper_steps("recommended")),
+    "results.window_rmse": Block(_results_window),
     "campaigns.bounded_time": Block(_bounded_time, ("bounded_time",)),
     "campaigns.settling_worst": Block(_settling_worst, ("fxt_settling",)),
     "campaigns.settling_summary": Block(_settling_summary, ("fxt_settling",)),

@@ -7,6 +7,8 @@ and shared through module-scoped caches.
 from __future__ import annotations
 
 import dataclasses
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -23,11 +25,10 @@ WINDOW = (20.0, 40.0)  # docs/design.md §12 disturbance window, half-open: the 
 AXES = ("x", "y", "z", "yaw")
 
 # The reference figures of docs/results.md (1 kHz control; docs/design.md §14), profile R and profile P:
-# RMSE 20-40 s, x/y/z [m] / yaw [rad]
-REF_R = {"afxtdobc": (0.023, 0.036, 0.019, 0.004), "esobc": (0.017, 0.020, 0.014, 0.001),
-         "ftbc": (0.019, 0.023, 0.012, 0.001), "bc": (0.012, 0.013, 0.010, 0.007)}
-REF_P = {"afxtdobc": (0.020, 0.031, 0.018, 0.001), "esobc": (0.032, 0.036, 0.018, 0.024),
-         "ftbc": (0.069, 0.075, 0.016, 0.026), "bc": (0.095, 0.099, 0.015, 0.077)}
+# RMSE 20-40 s, x/y/z [m] / yaw [rad], in one file that docs/regen.py prints too
+_REF = tomllib.loads((Path(__file__).resolve().parents[3] / "docs" / "data" / "paper_reference.toml").read_text())
+REF_R = {c: tuple(v) for c, v in _REF["window_rmse"]["recommended"].items()}
+REF_P = {c: tuple(v) for c, v in _REF["window_rmse"]["paper"].items()}
 
 
 def _window_rmse(log, window=WINDOW) -> np.ndarray:
