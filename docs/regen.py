@@ -10,8 +10,10 @@ CAMPAIGN.json naming the campaign file's digest it was flown from).
 
     python docs/regen.py                 rewrite every block from docs/data and the short flights
     python docs/regen.py --check         write nothing; exit 1 naming each stale block or data file
-    python docs/regen.py --fly [NAME..]  fly the campaigns behind docs/data again (all, or those
-                                         named), store their rows, then rewrite every block
+    python docs/regen.py --fly [NAME..]  fly the datasets behind docs/data again (the campaigns,
+                                         and "evaluation": the held-out comparison of the tuned
+                                         profiles), all or those named; store their rows, then
+                                         rewrite every block
 
 tests/unit/test_docs_numbers.py runs --check, and flies a sample of every stored campaign's runs
 again to hold the stored rows to what the code flies today: a change of the code that moves a
@@ -22,7 +24,9 @@ from __future__ import annotations
 
 import argparse
 import functools
+import hashlib
 import json
+import math
 import re
 import shutil
 import sys
@@ -56,6 +60,13 @@ CAMPAIGNS: Mapping[str, Stored] = {
     "disturbance_frequency": Stored("docs/campaigns.md, Disturbance frequency", {
         "rmse_vs_force_frequency.png": "rmse_vs_mission_scenario_disturbances_1__freq_scale.png"}),
 }
+
+
+# The held-out comparison of docs/tuning.md: these profiles flown on these test campaigns by every
+# law (a tuned-LAW profile by its law only), each run scored as fxt tune scores it
+EVAL_CAMPAIGNS = ("tuning_test", "tuning_shifted")
+EVAL_PROFILES = ("recommended", "tuned-afxtdobc", "tuned-esobc", "tuned-ftbc", "tuned-bc")
+EVALUATION = "evaluation"
 
 
 # --------------------------------------------------------------------------------------------------
@@ -101,6 +112,37 @@ def fly(name: str, quiet: bool = False) -> None:
     (DATA / f"{name}.json").write_text(json.dumps(
         {"campaign": f"missions/campaigns/{name}.toml", "campaign_digest": camp.digest, "runs": res.runs,
          "used_by": CAMPAIGNS[name].used_by, "regenerate": f"python docs/regen.py --fly {name}"}, indent=1) + "\n")
+
+
+def evaluation_digest() -> str:
+    """What the stored evaluation was flown from: the test campaigns' digests and the profiles'
+    files by content."""
+    from fxt_offboard.control.gains import profile_path
+
+    parts = [campaign(n).digest for n in EVAL_CAMPAIGNS]
+    parts += [hashlib.sha256(Path(profile_path(p)).read_bytes()).hexdigest() for p in EVAL_PROFILES]
+    return hashlib.sha256(json.dumps(parts).encode()).hexdigest()
+
+
+def fly_evaluation(quiet: bool = False) -> None:
+    """Fly the held-out comparison (``fxt evaluate``'s cells) and store every run's row, tagged with
+    its campaign and profile, in docs/data/evaluation.parquet."""
+    from fxt_offboard.tuning.evaluate import evaluate_profiles
+
+    def progress(done: int, total: int, cell) -> None:
+        if not quiet:
+            print(f"evaluation: {done}/{total} cells ({cell.controller} {cell.profile} on {cell.campaign})",
+                  file=sys.stderr)
+
+    cells = evaluate_profiles([campaign(n) for n in EVAL_CAMPAIGNS], EVAL_PROFILES, list(_LAW), progress=progress)
+    rows = [{**r, "campaign": c.campaign, "profile": c.profile} for c in cells for r in c.rows]
+    keys = list(dict.fromkeys(k for r in rows for k in r))
+    DATA.mkdir(exist_ok=True)
+    pq.write_table(pa.Table.from_pylist([{k: r.get(k) for k in keys} for r in rows]), DATA / f"{EVALUATION}.parquet")
+    (DATA / f"{EVALUATION}.json").write_text(json.dumps(
+        {"campaigns": list(EVAL_CAMPAIGNS), "profiles": list(EVAL_PROFILES), "digest": evaluation_digest(),
+         "runs": len(rows), "used_by": "docs/tuning.md, Results",
+         "regenerate": f"python docs/regen.py --fly {EVALUATION}"}, indent=1) + "\n")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -227,39 +269,139 @@ def _frequency(kind: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: the constant the bounded-settling law is held to: settling <= 1.5 t_min + BOUND_C_S on every
+#: run of the bounded-time campaign (docs/design.md §4.2)
+BOUND_C_S = 2.75
+BAND_M = 0.05  # the campaign's settling band (settling.toml: settle_band_abs)
+
+
 def _bounded_time() -> str:
-    """docs/campaigns.md "Bounded time": per law and profile, the runs settled and lost with and
-    without (4.1), the flown runs whose raw overshoot passes 5 % (without and with (4.1)), the
-    constant c of settling <= 1.5 t_min + c over the settled runs without disturbance, and their
-    settling / t_min on steps of 5 m or more."""
+    """docs/campaigns.md "Bounded time": per law and profile, without and with (4.1): the runs
+    settled, never settled and lost; those within 1.5 t_min + BOUND_C_S; the smallest c that holds
+    for every settled run; the flown runs whose raw overshoot passes 5 % of the step, and those
+    among them whose excursion also leaves the 5 cm band; settling / t_min on steps of 5 m or more."""
     t = stored("bounded_time")
     ctrl, prof = _col(t, "controller"), _col(t, "profile")
-    dist = _col(t, "mission.scenario.disturbances[1].scale") > 0
+    gust = _col(t, "mission.scenario.disturbances[1].scale") > 0
     ts, flown = _raw_settling(t)
     settled = ~np.isnan(ts)
     tmin = _col(t, "t_min_s_pos").astype(float)
-    over = np.nan_to_num(_col(t, "overshoot_raw_pct_pos").astype(float)) > 5.0
-    big = _col(t, "step_size_pos").astype(float) >= 5.0
-    lines = ["| law, profile | no disturbance: settled / lost | with (4.1): settled / never / lost "
-             "| raw overshoot > 5 %: none / (4.1) | `c` [s] | settling / `t_min`, steps of 5 m or more |",
-             "|---|---|---|---|---|---|"]
+    size = _col(t, "step_size_pos").astype(float)
+    over_pct = np.nan_to_num(_col(t, "overshoot_raw_pct_pos").astype(float))
+    over = flown & (over_pct > 5.0)
+    over_band = over & (over_pct / 100.0 * size > BAND_M)
+    within = settled & (ts <= 1.5 * tmin + BOUND_C_S)
+    big = size >= 5.0
+    lines = [f"| law, profile | case | settled / never / lost | within 1.5 `t_min` + {BOUND_C_S:g} s | `c` [s] "
+             "| raw overshoot > 5 % (of them, past the band) | settling / `t_min`, steps of 5 m or more |",
+             "|---|---|---|---|---|---|---|"]
     for p in ("saturation_aware", "recommended"):
         for c in _LAW:
             if p != "recommended" and c != "afxtdobc":
                 continue
-            m = (ctrl == c) & (prof == p)
-            calm, gust = m & ~dist, m & dist
-            cs = ts[calm & settled] - 1.5 * tmin[calm & settled]
-            ratio = ts[calm & settled & big] / tmin[calm & settled & big]
-            label = f"{_LAW[c]}, {'R' if p == 'recommended' else p}"
-            lines.append(
-                f"| {label} | {np.sum(calm & settled)} / {np.sum(calm & ~flown)} "
-                f"| {np.sum(gust & settled)} / {np.sum(gust & flown & ~settled)} / {np.sum(gust & ~flown)} "
-                f"| {np.sum(calm & flown & over)} / {np.sum(gust & flown & over)} | {np.max(cs):.2f} "
-                f"| {np.min(ratio):.2f}-{np.max(ratio):.2f} |")
+            for dist in (False, True):
+                m = (ctrl == c) & (prof == p) & (gust == dist)
+                ok = m & settled
+                cs = f"{np.max(ts[ok] - 1.5 * tmin[ok]):.2f}" if ok.any() else "-"
+                ratio = ts[ok & big] / tmin[ok & big]
+                span = f"{np.min(ratio):.2f}-{np.max(ratio):.2f}" if ratio.size else "-"
+                lines.append(
+                    f"| {_LAW[c]}, {'R' if p == 'recommended' else p} | {'(4.1)' if dist else 'none'} "
+                    f"| {np.sum(ok)} / {np.sum(m & flown & ~settled)} / {np.sum(m & ~flown)} "
+                    f"| {np.sum(m & within)} of {np.sum(m)} | {cs} | {np.sum(m & over)} ({np.sum(m & over_band)}) "
+                    f"| {span} |")
     return "\n".join(lines) + "\n"
 
 
+_FREQ = "mission.scenario.disturbances[1].freq_scale"  # (x 2 Hz: the (4.1) force's frequency)
+
+
+def _eval_rows(campaign_name: str, pairs: list[tuple[str, str]]) -> pa.Table:
+    """The stored evaluation's runs of ``campaign_name`` by these (controller, profile), in this order."""
+    rows = [r for r in stored(EVALUATION).to_pylist() if r["campaign"] == campaign_name]
+    out = [r for c, p in pairs for r in rows if r["controller"] == c and r["profile"] == p]
+    return pa.Table.from_pylist(out)
+
+
+def _run_costs(t: pa.Table) -> np.ndarray:
+    """Each run's cost as fxt tune scores it, +inf for a run not flown (it loses to any flown one)."""
+    from fxt_offboard.tuning.objective import run_cost, run_failed
+
+    return np.array([math.inf if run_failed(r) else run_cost(r) for r in t.to_pylist()])
+
+
+def _paired_cost(t: pa.Table) -> dict:
+    from fxt_offboard.campaign.paired import paired
+
+    return paired(t, [_FREQ], score=_run_costs, score_name="run cost (the tuning objective's)")
+
+
+def _pct(v: float | None, ci: list) -> str:
+    if v is None:
+        return "-"
+    return f"{100 * v:.0f} %" + (f" [{100 * ci[0]:.0f}, {100 * ci[1]:.0f}]" if None not in ci else "")
+
+
+def _diff(v: float | None, ci: list) -> str:
+    if v is None:
+        return "-"
+    return f"{v:+.3g}" + (f" [{ci[0]:+.3g}, {ci[1]:+.3g}]" if None not in ci else "")
+
+
+def _tuning_objective() -> str:
+    """docs/tuning.md: per law, profile R and its tuned profile on each test campaign (the mean run
+    cost, the mean of the worst 10 %, the runs not flown) and on the paper mission (one flight)."""
+    from fxt_offboard.control.gains import load_profile
+    from fxt_offboard.tuning.objective import objective
+    from fxt_offboard.tuning.tune import paper_mission
+
+    heads = [f"J {n}" for n in EVAL_CAMPAIGNS] + [f"cvar10 {n}" for n in EVAL_CAMPAIGNS]
+    heads += [f"not flown {n}" for n in EVAL_CAMPAIGNS] + ["paper mission"]
+    lines = ["| law | profile | " + " | ".join(heads) + " |", "|---|---|" + "---|" * len(heads)]
+    for c in _LAW:
+        paper = paper_mission(c, load_profile("recommended"), load_profile(f"tuned-{c}"))
+        for prof, key in (("recommended", "base"), (f"tuned-{c}", "tuned")):
+            objs = [objective(_eval_rows(n, [(c, prof)]).to_pylist()) for n in EVAL_CAMPAIGNS]
+            cells = [f"{o.value:.4g}" for o in objs] + [f"{o.cvar10:.4g}" for o in objs]
+            cells += [f"{o.failures} / {o.runs}" for o in objs] + [f"{paper[key]:.4g}"]
+            lines.append(f"| {_LAW[c]} | {_PROFILE.get(prof, 'tuned')} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _tuning_vs_r() -> str:
+    """docs/tuning.md: each tuned profile against its law's profile R, scenario by scenario on each
+    test campaign (the share of scenarios it wins, the paired mean difference of the run cost), and
+    on the first test campaign per tertile of the force's frequency."""
+    first = EVAL_CAMPAIGNS[0]
+    strata_heads: list[str] = []
+    lines: list[str] = []
+    for c in _LAW:
+        cells: list[str] = []
+        strata: list[str] = []
+        for n in EVAL_CAMPAIGNS:
+            q = _paired_cost(_eval_rows(n, [(c, f"tuned-{c}"), (c, "recommended")]))["pairs"][0]
+            cells += [_pct(q["win_rate"], q["win_ci"]), _diff(q["mean_diff"], q["diff_ci"])]
+            if n == first:
+                bins = q["strata"][_FREQ]
+                strata_heads = [f"{first}, force {2 * b['low']:.2g}-{2 * b['high']:.2g} Hz" for b in bins]
+                strata = [_pct(b["win_rate"], b["win_ci"]) for b in bins]
+        lines.append(f"| {_LAW[c]} | " + " | ".join(cells + strata) + " |")
+    heads = [h for n in EVAL_CAMPAIGNS for h in (f"{n}: tuned wins", f"{n}: cost tuned - R")] + strata_heads
+    return "\n".join(["| law | " + " | ".join(heads) + " |", "|---|" + "---|" * len(heads), *lines]) + "\n"
+
+
+def _tuning_ranking() -> str:
+    """docs/tuning.md: the tuned profiles against each other on each test campaign: the ranking (a
+    ``<`` only where both intervals agree) and every pair's win rate and paired cost difference."""
+    out = []
+    for n in EVAL_CAMPAIGNS:
+        p = _paired_cost(_eval_rows(n, [(c, f"tuned-{c}") for c in _LAW]))
+        out += [f"On {n}: {p['ranking']}", "", "| first | second | first wins | cost first - second |",
+                "|---|---|---|---|"]
+        out += [f"| {q['a']} | {q['b']} | {_pct(q['win_rate'], q['win_ci'])} | {_diff(q['mean_diff'], q['diff_ci'])} |"
+                for q in p["pairs"]]
+        out.append("")
+    return "\n".join(out)
 
 
 @dataclass(frozen=True)
@@ -272,6 +414,9 @@ BLOCKS: Mapping[str, Block] = {
     "paper_steps.paper": Block(lambda: _paper_steps("paper")),
     "paper_steps.recommended": Block(lambda: _paper_steps("recommended")),
     "results.window_rmse": Block(_results_window),
+    "tuning.objective": Block(_tuning_objective, (EVALUATION,)),
+    "tuning.vs_recommended": Block(_tuning_vs_r, (EVALUATION,)),
+    "tuning.ranking": Block(_tuning_ranking, (EVALUATION,)),
     "campaigns.bounded_time": Block(_bounded_time, ("bounded_time",)),
     "campaigns.settling_worst": Block(_settling_worst, ("fxt_settling",)),
     "campaigns.settling_summary": Block(_settling_summary, ("fxt_settling",)),
@@ -288,27 +433,48 @@ def _docs() -> list[Path]:
     return sorted(DOCS.glob("*.md"))
 
 
+DATASETS = (*CAMPAIGNS, EVALUATION)
+
+
 def stale_data() -> list[str]:
-    """The stored campaigns flown from another version of their campaign file (or missing)."""
+    """The stored datasets flown from another version of their inputs (or missing)."""
     out = []
-    for name in CAMPAIGNS:
-        have = stored_digest(name)
-        if have is None or not (DATA / f"{name}.parquet").exists():
+    for name in DATASETS:
+        meta = DATA / f"{name}.json"
+        if not (meta.exists() and (DATA / f"{name}.parquet").exists()):
             out.append(f"docs/data/{name}.parquet: missing (python docs/regen.py --fly {name})")
-        elif have != campaign(name).digest:
-            out.append(f"docs/data/{name}.parquet: flown from another {name}.toml "
+            continue
+        have = json.loads(meta.read_text())
+        if name == EVALUATION:
+            same = have["digest"] == evaluation_digest()
+        else:
+            same = have["campaign_digest"] == campaign(name).digest
+        if not same:
+            out.append(f"docs/data/{name}.parquet: flown from other inputs than today's "
                        f"(python docs/regen.py --fly {name})")
     return out
 
 
-def regenerate(write: bool, pages: list[Path] | None = None) -> list[str]:
-    """Every block of ``pages`` (default: docs/*.md) computed again; the names of those that changed
-    (written back only with ``write``). An unknown block name is an error, and so is a block no
-    page uses when all of docs/ is read."""
+def respec(name: str, row: Mapping) -> tuple:
+    """(campaign, RunSpec) that flies a stored row of dataset ``name`` again."""
+    from fxt_offboard.campaign.spec import expand
+    from fxt_offboard.tuning.objective import training_specs
+
+    if name == EVALUATION:
+        camp = campaign(row["campaign"])
+        return camp, training_specs(camp, row["controller"], row["profile"])[row["run"]]
+    camp = campaign(name)
+    return camp, expand(camp)[row["run"]]
+
+
+def regenerate(write: bool, pages: list[Path] | None = None, skip: set[str] | None = None) -> list[str]:
+    """Every block of ``pages`` (default: docs/*.md) computed again, but those reading a dataset in
+    ``skip`` or missing; the names of those that changed (written back only with ``write``). An
+    unknown block name is an error, and so is a block no page uses when all of docs/ is read."""
     changed: list[str] = []
     seen: set[str] = set()
     cache: dict[str, str] = {}
-    missing = {n for n in CAMPAIGNS if not (DATA / f"{n}.parquet").exists()}  # (named by stale_data)
+    missing = {n for n in DATASETS if not (DATA / f"{n}.parquet").exists()} | (skip or set())
     for path in _docs() if pages is None else pages:
         text = path.read_text()
         new = MARK.sub(lambda m, page=path.name: _block(m, page, cache, missing, changed, seen), text)
@@ -343,19 +509,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     args = ap.parse_args(argv)
     if args.fly is not None:
-        for name in args.fly or list(CAMPAIGNS):
-            if name not in CAMPAIGNS:
-                print(f"unknown stored campaign {name!r}: one of {', '.join(CAMPAIGNS)}", file=sys.stderr)
+        for name in args.fly or list(DATASETS):
+            if name not in DATASETS:
+                print(f"unknown stored dataset {name!r}: one of {', '.join(DATASETS)}", file=sys.stderr)
                 return 2
-            fly(name, args.quiet)
+            if name == EVALUATION:
+                fly_evaluation(args.quiet)
+            else:
+                fly(name, args.quiet)
     problems = stale_data()
-    if problems and not args.check:
+    changed = regenerate(write=not args.check, skip={p.split("/")[-1].split(".")[0] for p in problems})
+    if args.check:
+        for line in problems + [f"{c}: stale (python docs/regen.py)" for c in changed]:
+            print(line)
+        return 1 if problems or changed else 0
+    for line in changed:
+        print(line)
+    if problems:  # (their blocks are kept as they are)
         print("\n".join(problems), file=sys.stderr)
         return 2
-    changed = regenerate(write=not args.check)
-    for line in problems + [f"{c}: stale (python docs/regen.py)" for c in changed] if args.check else changed:
-        print(line)
-    return 1 if args.check and (problems or changed) else 0
+    return 0
 
 
 if __name__ == "__main__":

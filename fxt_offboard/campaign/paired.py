@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -132,13 +132,15 @@ def ranking_line(medians: dict[str, float], pairs: Sequence[dict[str, Any]]) -> 
     return " ".join(parts)
 
 
-def paired(table: pa.Table, factors: Sequence[str] = (), seed: int = 0) -> dict[str, Any]:
+def paired(table: pa.Table, factors: Sequence[str] = (), seed: int = 0,
+           score: Callable[[pa.Table], np.ndarray] = scores, score_name: str = SCORE) -> dict[str, Any]:
     """``{"score", "confidence", "pairs": [{a, b, n, win_rate, win_ci, mean_diff, diff_ci, strata}],
-    "medians", "ranking"}`` over the table's groups (module docstring)."""
+    "medians", "ranking"}`` over the table's groups (module docstring); ``score``: each row's score
+    (lower is better, +inf for a run not flown), :func:`scores` by default."""
     rng = np.random.default_rng(seed)
     scen = np.array(table.column("scenario").to_pylist(), dtype=np.int64)
     n_scen = int(scen.max()) + 1 if scen.size else 0
-    s = scores(table)
+    s = score(table)
     masks = group_masks(table)
     groups = [(name, _by_scenario(s, sel, scen, n_scen)) for name, sel in masks]
     first = masks[0][1] if masks else np.zeros(0, dtype=bool)
@@ -151,7 +153,7 @@ def paired(table: pa.Table, factors: Sequence[str] = (), seed: int = 0) -> dict[
     for name, sg in groups:
         v = sg[~np.isnan(sg)]
         medians[name] = float(np.median(v)) if v.size else math.inf
-    return {"score": SCORE, "confidence": CONFIDENCE, "bootstrap": N_BOOT, "pairs": pairs,
+    return {"score": score_name, "confidence": CONFIDENCE, "bootstrap": N_BOOT, "pairs": pairs,
             "medians": {k: (v if math.isfinite(v) else None) for k, v in medians.items()},
             "ranking": ranking_line(medians, pairs)}
 

@@ -14,7 +14,6 @@ from pathlib import Path
 import pytest
 
 from fxt_offboard.campaign.runner import fly_specs
-from fxt_offboard.campaign.spec import expand
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -43,8 +42,9 @@ def test_a_number_edited_by_hand_in_a_block_is_found_and_rewritten(tmp_path):
     shutil.copyfile(REPO / "docs" / "campaigns.md", page)
     text = page.read_text()
     start = text.index("<!-- regen campaigns.bounded_time -->")
-    row = text.index("| AFxTDOBC, saturation_aware | 64 / 0", start)
-    page.write_text(text[:row] + text[row:].replace("| 64 / 0", "| 63 / 1", 1))
+    row = text.index("| AFxTDOBC, saturation_aware | none | ", start)  # its first data row
+    cell = text.index(" / ", row)  # the runs settled, "N / 0 / 0"
+    page.write_text(text[:cell - 1] + str(int(text[cell - 1]) ^ 1) + text[cell:])
     # Then the check names that block, and a rewrite restores the page
     assert regen.regenerate(write=False, pages=[page]) == ["campaigns.md: campaigns.bounded_time"]
     assert regen.regenerate(write=True, pages=[page]) == ["campaigns.md: campaigns.bounded_time"]
@@ -62,18 +62,16 @@ def _same(a, b) -> bool:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name", sorted(regen.CAMPAIGNS))
-def test_a_sample_of_a_stored_campaign_flown_again_gives_its_stored_rows(name):
-    camp = regen.campaign(name)
-    table = regen.stored(name)
-    rows = table.to_pylist()
+@pytest.mark.parametrize("name", regen.DATASETS)
+def test_a_sample_of_a_stored_dataset_flown_again_gives_its_stored_rows(name):
+    rows = regen.stored(name).to_pylist()
     # (the first, last and two middle runs, and the first run of each outcome but flown)
     picks = {0, len(rows) // 3, 2 * len(rows) // 3, len(rows) - 1}
     for kind in sorted({r["outcome"] for r in rows} - {"flown"}):
         picks.add(next(i for i, r in enumerate(rows) if r["outcome"] == kind))
-    specs = expand(camp)
-    again = fly_specs(camp, [specs[rows[i]["run"]] for i in sorted(picks)])
-    for i, new in zip(sorted(picks), again):
+    for i in sorted(picks):
         old = rows[i]
-        differ = [k for k in old if k in new and not _same(old[k], new[k])]
-        assert not differ, f"run {old['run']}: {[(k, old[k], new[k]) for k in differ[:5]]}"
+        camp, spec = regen.respec(name, old)
+        (new,) = fly_specs(camp, [spec])
+        differ = [k for k in new if k in old and not _same(old[k], new[k])]
+        assert not differ, f"row {i}: {[(k, old[k], new[k]) for k in differ[:5]]}"
