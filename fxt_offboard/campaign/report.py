@@ -21,12 +21,14 @@ from fxt_offboard.control.gains import load_profile
 __all__ = ["campaign_report", "varied_columns", "position_fxt_bound"]
 
 
-def varied_columns(camp: Campaign, table: pa.Table) -> list[str]:
-    """The table's columns of the keys the campaign grids or samples (vectors by component)."""
+def varied_columns(camp: Campaign, table: pa.Table, first_key_only: bool = False) -> list[str]:
+    """The table's columns of the keys the campaign grids or samples (vectors by component); with
+    ``first_key_only``, one key per axis: the keys of one grid axis move together, and the paired
+    strata of each would repeat the same verdict."""
     names = table.column_names
     out: list[str] = []
     for ax in (*camp.grid, *camp.sample):
-        for key in axis_keys(ax):
+        for key in axis_keys(ax)[:1] if first_key_only else axis_keys(ax):
             out.extend(n for n in names if n == key or n.startswith(key + "["))
     return out
 
@@ -63,7 +65,7 @@ def campaign_report(camp: Campaign, out: Path, command: str | None = None) -> li
     out = Path(out)
     table = read_runs(out)
     varied = varied_columns(camp, table)
-    summary = write_summary(table, out, f"Campaign {camp.name}", varied)
+    summary = write_summary(table, out, f"Campaign {camp.name}", varied_columns(camp, table, first_key_only=True))
     afx = any(c.lower() == "afxtdobc" for c in camp.controllers)
     bounds = {p: position_fxt_bound(p) if afx else None for p in camp.profiles}
     plots = campaign_plots(table, varied, out, bounds, summary.get("paired"))

@@ -120,7 +120,7 @@ def paired_by_campaign(cells: Sequence[Cell], campaigns: Sequence[Campaign]) -> 
         rows = [{**r, "profile": c.profile} for c in mine for r in c.rows]  # (the profile by its name)
         keys = list(dict.fromkeys(k for r in rows for k in r))
         table = pa.Table.from_pylist([{k: r.get(k) for k in keys} for r in rows])
-        out[camp.name] = paired(table, varied_columns(camp, table))
+        out[camp.name] = paired(table, varied_columns(camp, table, first_key_only=True))
     return out
 
 

@@ -29,3 +29,17 @@ def test_the_settling_figure_uses_the_raw_error_and_draws_a_panel_where_nothing_
     # fixed-time bound drawn across the panel (nothing else then gives its x axis a range)
     path = plots._settling(_table(settled=False), [], tmp_path, {"recommended": 4.7})
     assert path is not None and path.stat().st_size > 0
+
+
+def test_keys_that_one_grid_axis_moves_together_are_one_factor_of_the_paired_strata():
+    from fxt_offboard.campaign.report import varied_columns
+    from fxt_offboard.campaign.spec import campaigns_dir, load_campaign
+
+    # Given the frequency campaign: one axis moves both frequencies, another both amplitudes
+    camp = load_campaign(campaigns_dir() / "disturbance_frequency.toml")
+    keys = ["mission.scenario.disturbances[1].freq_scale", "mission.scenario.disturbances[0].freq_scale",
+            "mission.scenario.disturbances[0].scale", "mission.scenario.disturbances[1].scale"]
+    t = pa.table({k: [1.0] for k in keys})
+    # Then the figures see every key, the strata one per axis
+    assert varied_columns(camp, t) == keys
+    assert varied_columns(camp, t, first_key_only=True) == [keys[0], keys[2]]
