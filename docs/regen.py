@@ -313,6 +313,52 @@ def _bounded_time() -> str:
     return "\n".join(lines) + "\n"
 
 
+#: docs/design.md §8's airmode cases: (label, target ENU [m], the (4.1) disturbances on)
+AIRMODE_CASES = (("10 m climb, (4.1)", (0.0, 0.0, 11.0), True), ("20 m climb, (4.1)", (0.0, 0.0, 21.0), True),
+                 ("30 m climb, (4.1)", (0.0, 0.0, 31.0), True),
+                 ("30 m diagonal", (17.320508075688775, 17.320508075688775, 18.320508075688775), False),
+                 ("30 m diagonal, (4.1)", (17.320508075688775, 17.320508075688775, 18.320508075688775), True))
+
+
+def _outcome_cell(o) -> str:
+    """*tilt*, *path* or *ground* with the time of the loss, or ok."""
+    if o.flown:
+        return "ok"
+    reason = o.reason or ""
+    kind = "path" if "path" in reason else "ground" if "ground" in reason else "tilt" if "deg" in reason else o.kind
+    return f"{kind} {o.t_s:.1f} s"
+
+
+def _airmode() -> str:
+    """docs/design.md §8: profile R with and without airmode on the settling mission (J = 1.3 J0),
+    the step at t = 1 s from a hover at 1 m, (4.1) from t = 0 where marked: each run's outcome
+    (design §13.6)."""
+    from fxt_offboard.analysis.batch import Run, fly_batch
+    from fxt_offboard.control.gains import load_profile
+    from fxt_offboard.mission import load_mission
+
+    base = load_mission("settling")
+    start = (0.0, 0.0, 1.0)
+    runs = []
+    for label, target, dist in AIRMODE_CASES:
+        for airmode in (False, True):
+            for c in _LAW:
+                keys = {"mission.initial.pos_enu": start, "mission.steps[0].pos_enu": start,
+                        "mission.steps[1].pos_enu": target, "mission.scenario.inertia_scale": 1.3,
+                        "profile.common.airmode": airmode}
+                for i in (0, 1):  # (from t = 0: the mission's own onset)
+                    keys[f"mission.scenario.disturbances[{i}].scale"] = 1.0 if dist else 0.0
+                runs.append(Run(base, c, load_profile("recommended")).varied(keys, case=label, airmode=airmode))
+    cells = {(r.run.tags["case"], r.run.tags["airmode"], r.run.controller): _outcome_cell(r.outcome)
+             for r in fly_batch(runs)}
+    lines = ["| step | airmode | AFxTDOBC | ESOBC | FTBC | BC |", "|---|---|---|---|---|---|"]
+    for label, _, _ in AIRMODE_CASES:
+        for airmode in (False, True):
+            row = [label if not airmode else "", "on" if airmode else "off"] + [cells[(label, airmode, c)] for c in _LAW]
+            lines.append("| " + " | ".join(row).strip() + " |" if row[0] else "| | " + " | ".join(row[1:]) + " |")
+    return "\n".join(lines) + "\n"
+
+
 _FREQ = "mission.scenario.disturbances[1].freq_scale"  # (x 2 Hz: the (4.1) force's frequency)
 
 
@@ -414,6 +460,7 @@ BLOCKS: Mapping[str, Block] = {
     "paper_steps.paper": Block(lambda: _paper_steps("paper")),
     "paper_steps.recommended": Block(lambda: _paper_steps("recommended")),
     "results.window_rmse": Block(_results_window),
+    "design.airmode": Block(_airmode),
     "tuning.objective": Block(_tuning_objective, (EVALUATION,)),
     "tuning.vs_recommended": Block(_tuning_vs_r, (EVALUATION,)),
     "tuning.ranking": Block(_tuning_ranking, (EVALUATION,)),
