@@ -354,8 +354,8 @@ def _airmode() -> str:
     lines = ["| step | airmode | AFxTDOBC | ESOBC | FTBC | BC |", "|---|---|---|---|---|---|"]
     for label, _, _ in AIRMODE_CASES:
         for airmode in (False, True):
-            row = [label if not airmode else "", "on" if airmode else "off"] + [cells[(label, airmode, c)] for c in _LAW]
-            lines.append("| " + " | ".join(row).strip() + " |" if row[0] else "| | " + " | ".join(row[1:]) + " |")
+            row = ["on" if airmode else "off"] + [cells[(label, airmode, c)] for c in _LAW]
+            lines.append(f"| {'' if airmode else label + ' '}| " + " | ".join(row) + " |")
     return "\n".join(lines) + "\n"
 
 
