@@ -450,6 +450,30 @@ def _tuning_ranking() -> str:
     return "\n".join(out)
 
 
+def _tuning_gains() -> str:
+    """docs/tuning.md: every tunable gain (fxt_offboard/control/tunable.toml) of each law, profile R's
+    value beside the shipped tuned profile's."""
+    from fxt_offboard.control.gains import load_profile
+    from fxt_offboard.tuning.schema import load_schema
+
+    def fmt(v) -> str:
+        return f"[{', '.join(f'{x:.4g}' for x in v)}]" if isinstance(v, tuple) else f"{v:.4g}"
+
+    base = load_profile("recommended")
+    lines = ["| law | key | profile R | tuned |", "|---|---|---|---|"]
+    for c in _LAW:
+        tuned = load_profile(f"tuned-{c}")
+        for g in load_schema(c).gains:
+            lines.append(f"| {_LAW[c]} | `{g.key}` | {fmt(_value(base, g.key))} | {fmt(_value(tuned, g.key))} |")
+    return "\n".join(lines) + "\n"
+
+
+def _value(obj, key: str):
+    for part in key.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
 @dataclass(frozen=True)
 class Block:
     render: Callable[[], str]
@@ -464,6 +488,7 @@ BLOCKS: Mapping[str, Block] = {
     "tuning.objective": Block(_tuning_objective, (EVALUATION,)),
     "tuning.vs_recommended": Block(_tuning_vs_r, (EVALUATION,)),
     "tuning.ranking": Block(_tuning_ranking, (EVALUATION,)),
+    "tuning.gains": Block(_tuning_gains),
     "campaigns.bounded_time": Block(_bounded_time, ("bounded_time",)),
     "campaigns.settling_worst": Block(_settling_worst, ("fxt_settling",)),
     "campaigns.settling_summary": Block(_settling_summary, ("fxt_settling",)),
