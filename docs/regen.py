@@ -26,7 +26,6 @@ import argparse
 import functools
 import hashlib
 import json
-import math
 import re
 import shutil
 import sys
@@ -36,9 +35,11 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from fxt_offboard.campaign import verdicts as cv
+from fxt_offboard.tuning import verdicts as tv
 
 DOCS = Path(__file__).resolve().parent
 DATA = DOCS / "data"
@@ -179,138 +180,7 @@ def _results_window() -> str:
     return "\n".join(lines) + "\n"
 
 
-def _col(t: pa.Table, key: str) -> np.ndarray:
-    return np.asarray(t.column(key).to_numpy(zero_copy_only=False))
-
-
-_LAW = {"afxtdobc": "AFxTDOBC", "esobc": "ESOBC", "ftbc": "FTBC", "bc": "BC"}
-_PROFILE = {"recommended": "R", "paper": "P", "saturation_aware": "saturation_aware"}
-
-
-def _raw_settling(t: pa.Table) -> tuple[np.ndarray, np.ndarray]:
-    """Each run's raw 3-D settling time [s] (NaN when it did not settle or was not flown) and
-    whether it was flown."""
-    flown = _col(t, "outcome") == "flown"
-    settled = flown & (_col(t, "settled_raw_pos") == True)  # noqa: E712 (an object column: None where unscored)
-    return np.where(settled, _col(t, "settling_raw_s_pos").astype(float), np.nan), flown
-
-
-def _worst(ts: np.ndarray, flown: np.ndarray, m: np.ndarray) -> str:
-    """The worst settling time of the runs in ``m``; "lost" or "not settled" when one of them was."""
-    if not np.all(flown[m]):
-        return "lost"
-    if np.any(np.isnan(ts[m])):
-        return "not settled"
-    return f"{np.max(ts[m]):.2f}"
-
-
-def _settling_worst() -> str:
-    """docs/campaigns.md "Settling": the worst raw settling time over the 8 diagonals, without
-    disturbance, per step size, for each law with profile R and AFxTDOBC with P and saturation_aware."""
-    t = stored("fxt_settling")
-    ts, flown = _raw_settling(t)
-    ctrl, prof = _col(t, "controller"), _col(t, "profile")
-    calm = _col(t, "mission.scenario.disturbances[1].scale") == 0
-    size = np.round(_col(t, "step_size_pos").astype(float), 3)
-    cols = [(c, "recommended") for c in _LAW] + [("afxtdobc", "paper"), ("afxtdobc", "saturation_aware")]
-    lines = ["| step [m] | " + " | ".join(f"{_LAW[c]} ({_PROFILE[p]})" for c, p in cols) + " |",
-             "|---|" + "---|" * len(cols)]
-    for d in sorted(set(size)):
-        cells = [_worst(ts, flown, calm & (size == d) & (ctrl == c) & (prof == p)) for c, p in cols]
-        lines.append(f"| {d:.3g} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def _settling_summary() -> str:
-    """docs/campaigns.md "Settling": per law, profile and disturbance, the worst raw settling time
-    from 0.1, 1 and 10 m, its growth from 1 to 10 m, the worst raw overshoot of the 1-10 m steps
-    and the runs lost."""
-    t = stored("fxt_settling")
-    ts, flown = _raw_settling(t)
-    ctrl, prof = _col(t, "controller"), _col(t, "profile")
-    gust = _col(t, "mission.scenario.disturbances[1].scale") > 0
-    size = np.round(_col(t, "step_size_pos").astype(float), 3)
-    over = _col(t, "overshoot_raw_pct_pos").astype(float)
-    lines = ["| controller | profile | disturbance | t(0.1 m) | t(1 m) | t(10 m) | t(10)/t(1) "
-             "| overshoot, 1-10 m | lost |", "|---|---|---|---|---|---|---|---|---|"]
-    for dist in (False, True):
-        for p in ("recommended", "paper", "saturation_aware"):
-            for c in _LAW:
-                m = (ctrl == c) & (prof == p) & (gust == dist)
-                t01, t1, t10 = (_worst(ts, flown, m & (size == d)) for d in (0.1, 1.0, 10.0))
-                ratio = f"{float(t10) / float(t1):.2f}" if "." in t10 and "." in t1 else "-"
-                big = m & flown & (size >= 1.0)
-                os_ = f"{np.nanmax(over[big]):.1f} %" if np.any(big) else "-"
-                lines.append(f"| {_LAW[c]} | {_PROFILE[p]} | {'(4.1)' if dist else 'none'} | {t01} | {t1} | {t10} "
-                             f"| {ratio} | {os_} | {np.sum(m & ~flown)} |")
-    return "\n".join(lines) + "\n"
-
-
-def _frequency(kind: str) -> str:
-    """docs/campaigns.md "Disturbance frequency": per frequency f (the force's freq_scale x 2 Hz,
-    the moment's x 1/6 Hz: the same f), each law's error and the two observers' relative errors,
-    with the force alone (window position RMSE, the translational observer) or the moment alone
-    (attitude RMSE over t >= t_from, the rotational observer)."""
-    t = stored("disturbance_frequency")
-    ctrl = _col(t, "controller")
-    on = _col(t, f"mission.scenario.disturbances[{1 if kind == 'force' else 0}].scale") > 0
-    f = np.round(2.0 * _col(t, "mission.scenario.disturbances[1].freq_scale").astype(float), 12)
-    if kind == "force":
-        err = np.sqrt(sum(_col(t, f"rmse_window_{a}").astype(float) ** 2 for a in "xyz"))
-        obs = _col(t, "observer_trans_rel_rms_error_window_all")
-    else:
-        err = np.sqrt(sum(_col(t, f"attitude_rmse_{a}").astype(float) ** 2 for a in ("roll", "pitch", "yaw")))
-        obs = _col(t, "observer_rot_rel_rms_error_window_all")
-    lines = ["| f [Hz] | AFxTDOBC | ESOBC | FTBC | BC | AFxTDO error | ESO error |", "|---|---|---|---|---|---|---|"]
-    for fi in sorted(set(f[on])):
-        cell = {c: np.flatnonzero(on & (f == fi) & (ctrl == c))[0] for c in _LAW}
-        cells = [f"{err[cell[c]]:.3g}" for c in _LAW] + [f"{float(obs[cell[c]]):.3g}" for c in ("afxtdobc", "esobc")]
-        lines.append(f"| {fi:.3g} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
-#: the constant the bounded-settling law is held to: settling <= 1.5 t_min + BOUND_C_S on every
-#: run of the bounded-time campaign (docs/design.md §4.2)
-BOUND_C_S = 2.75
-BAND_M = 0.05  # the campaign's settling band (settling.toml: settle_band_abs)
-
-
-def _bounded_time() -> str:
-    """docs/campaigns.md "Bounded time": per law and profile, without and with (4.1): the runs
-    settled, never settled and lost; those within 1.5 t_min + BOUND_C_S; the smallest c that holds
-    for every settled run; the flown runs whose raw overshoot passes 5 % of the step, and those
-    among them whose excursion also leaves the 5 cm band; settling / t_min on steps of 5 m or more."""
-    t = stored("bounded_time")
-    ctrl, prof = _col(t, "controller"), _col(t, "profile")
-    gust = _col(t, "mission.scenario.disturbances[1].scale") > 0
-    ts, flown = _raw_settling(t)
-    settled = ~np.isnan(ts)
-    tmin = _col(t, "t_min_s_pos").astype(float)
-    size = _col(t, "step_size_pos").astype(float)
-    over_pct = np.nan_to_num(_col(t, "overshoot_raw_pct_pos").astype(float))
-    over = flown & (over_pct > 5.0)
-    over_band = over & (over_pct / 100.0 * size > BAND_M)
-    within = settled & (ts <= 1.5 * tmin + BOUND_C_S)
-    big = size >= 5.0
-    lines = [f"| law, profile | case | settled / never / lost | within 1.5 `t_min` + {BOUND_C_S:g} s | `c` [s] "
-             "| raw overshoot > 5 % (of them, past the band) | settling / `t_min`, steps of 5 m or more |",
-             "|---|---|---|---|---|---|---|"]
-    for p in ("saturation_aware", "recommended"):
-        for c in _LAW:
-            if p != "recommended" and c != "afxtdobc":
-                continue
-            for dist in (False, True):
-                m = (ctrl == c) & (prof == p) & (gust == dist)
-                ok = m & settled
-                cs = f"{np.max(ts[ok] - 1.5 * tmin[ok]):.2f}" if ok.any() else "-"
-                ratio = ts[ok & big] / tmin[ok & big]
-                span = f"{np.min(ratio):.2f}-{np.max(ratio):.2f}" if ratio.size else "-"
-                lines.append(
-                    f"| {_LAW[c]}, {'R' if p == 'recommended' else p} | {'(4.1)' if dist else 'none'} "
-                    f"| {np.sum(ok)} / {np.sum(m & flown & ~settled)} / {np.sum(m & ~flown)} "
-                    f"| {np.sum(m & within)} of {np.sum(m)} | {cs} | {np.sum(m & over)} ({np.sum(m & over_band)}) "
-                    f"| {span} |")
-    return "\n".join(lines) + "\n"
+_LAW = cv.LAW
 
 
 #: docs/design.md §8's airmode cases: (label, target ENU [m], the (4.1) disturbances on)
@@ -359,97 +229,6 @@ def _airmode() -> str:
     return "\n".join(lines) + "\n"
 
 
-_FREQ = "mission.scenario.disturbances[1].freq_scale"  # (x 2 Hz: the (4.1) force's frequency)
-
-
-def _eval_rows(campaign_name: str, pairs: list[tuple[str, str]]) -> pa.Table:
-    """The stored evaluation's runs of ``campaign_name`` by these (controller, profile), in this order."""
-    rows = [r for r in stored(EVALUATION).to_pylist() if r["campaign"] == campaign_name]
-    out = [r for c, p in pairs for r in rows if r["controller"] == c and r["profile"] == p]
-    return pa.Table.from_pylist(out)
-
-
-def _run_costs(t: pa.Table) -> np.ndarray:
-    """Each run's cost as fxt tune scores it, +inf for a run not flown (it loses to any flown one)."""
-    from fxt_offboard.tuning.objective import run_cost, run_failed
-
-    return np.array([math.inf if run_failed(r) else run_cost(r) for r in t.to_pylist()])
-
-
-def _paired_cost(t: pa.Table) -> dict:
-    from fxt_offboard.campaign.paired import paired
-
-    return paired(t, [_FREQ], score=_run_costs, score_name="run cost (the tuning objective's)")
-
-
-def _pct(v: float | None, ci: list) -> str:
-    if v is None:
-        return "-"
-    return f"{100 * v:.0f} %" + (f" [{100 * ci[0]:.0f}, {100 * ci[1]:.0f}]" if None not in ci else "")
-
-
-def _diff(v: float | None, ci: list) -> str:
-    if v is None:
-        return "-"
-    return f"{v:+.3g}" + (f" [{ci[0]:+.3g}, {ci[1]:+.3g}]" if None not in ci else "")
-
-
-def _tuning_objective() -> str:
-    """docs/tuning.md: per law, profile R and its tuned profile on each test campaign (the mean run
-    cost, the mean of the worst 10 %, the runs not flown) and on the paper mission (one flight)."""
-    from fxt_offboard.control.gains import load_profile
-    from fxt_offboard.tuning.objective import objective
-    from fxt_offboard.tuning.tune import paper_mission
-
-    heads = [f"J {n}" for n in EVAL_CAMPAIGNS] + [f"cvar10 {n}" for n in EVAL_CAMPAIGNS]
-    heads += [f"not flown {n}" for n in EVAL_CAMPAIGNS] + ["paper mission"]
-    lines = ["| law | profile | " + " | ".join(heads) + " |", "|---|---|" + "---|" * len(heads)]
-    for c in _LAW:
-        paper = paper_mission(c, load_profile("recommended"), load_profile(f"tuned-{c}"))
-        for prof, key in (("recommended", "base"), (f"tuned-{c}", "tuned")):
-            objs = [objective(_eval_rows(n, [(c, prof)]).to_pylist()) for n in EVAL_CAMPAIGNS]
-            cells = [f"{o.value:.4g}" for o in objs] + [f"{o.cvar10:.4g}" for o in objs]
-            cells += [f"{o.failures} / {o.runs}" for o in objs] + [f"{paper[key]:.4g}"]
-            lines.append(f"| {_LAW[c]} | {_PROFILE.get(prof, 'tuned')} | " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
-
-
-def _tuning_vs_r() -> str:
-    """docs/tuning.md: each tuned profile against its law's profile R, scenario by scenario on each
-    test campaign (the share of scenarios it wins, the paired mean difference of the run cost), and
-    on the first test campaign per tertile of the force's frequency."""
-    first = EVAL_CAMPAIGNS[0]
-    strata_heads: list[str] = []
-    lines: list[str] = []
-    for c in _LAW:
-        cells: list[str] = []
-        strata: list[str] = []
-        for n in EVAL_CAMPAIGNS:
-            q = _paired_cost(_eval_rows(n, [(c, f"tuned-{c}"), (c, "recommended")]))["pairs"][0]
-            cells += [_pct(q["win_rate"], q["win_ci"]), _diff(q["mean_diff"], q["diff_ci"])]
-            if n == first:
-                bins = q["strata"][_FREQ]
-                strata_heads = [f"{first}, force {2 * b['low']:.2g}-{2 * b['high']:.2g} Hz" for b in bins]
-                strata = [_pct(b["win_rate"], b["win_ci"]) for b in bins]
-        lines.append(f"| {_LAW[c]} | " + " | ".join(cells + strata) + " |")
-    heads = [h for n in EVAL_CAMPAIGNS for h in (f"{n}: tuned wins", f"{n}: cost tuned - R")] + strata_heads
-    return "\n".join(["| law | " + " | ".join(heads) + " |", "|---|" + "---|" * len(heads), *lines]) + "\n"
-
-
-def _tuning_ranking() -> str:
-    """docs/tuning.md: the tuned profiles against each other on each test campaign: the ranking (a
-    ``<`` only where both intervals agree) and every pair's win rate and paired cost difference."""
-    out = []
-    for n in EVAL_CAMPAIGNS:
-        p = _paired_cost(_eval_rows(n, [(c, f"tuned-{c}") for c in _LAW]))
-        out += [f"On {n}: {p['ranking']}", "", "| first | second | first wins | cost first - second |",
-                "|---|---|---|---|"]
-        out += [f"| {q['a']} | {q['b']} | {_pct(q['win_rate'], q['win_ci'])} | {_diff(q['mean_diff'], q['diff_ci'])} |"
-                for q in p["pairs"]]
-        out.append("")
-    return "\n".join(out)
-
-
 def _tuning_gains() -> str:
     """docs/tuning.md: every tunable gain (fxt_offboard/control/tunable.toml) of each law, profile R's
     value beside the shipped tuned profile's."""
@@ -480,20 +259,37 @@ class Block:
     data: tuple[str, ...] = ()  # the stored campaigns it reads
 
 
+def _campaign_block(name: str, render: Callable[[pa.Table], str]) -> Block:
+    return Block(lambda: render(stored(name)), (name,))
+
+
+def _tuning_block(render: Callable[[list[dict]], str]) -> Block:
+    return Block(lambda: render(stored(EVALUATION).to_pylist()), (EVALUATION,))
+
+
+def _tuning_objective(rows: list[dict]) -> str:
+    from fxt_offboard.control.gains import load_profile
+    from fxt_offboard.tuning.tune import paper_mission
+
+    base = load_profile("recommended")
+    paper = {c: paper_mission(c, base, load_profile(f"tuned-{c}")) for c in _LAW}
+    return tv.objective_table(rows, EVAL_CAMPAIGNS, paper)
+
+
 BLOCKS: Mapping[str, Block] = {
     "paper_steps.paper": Block(lambda: _paper_steps("paper")),
     "paper_steps.recommended": Block(lambda: _paper_steps("recommended")),
     "results.window_rmse": Block(_results_window),
     "design.airmode": Block(_airmode),
-    "tuning.objective": Block(_tuning_objective, (EVALUATION,)),
-    "tuning.vs_recommended": Block(_tuning_vs_r, (EVALUATION,)),
-    "tuning.ranking": Block(_tuning_ranking, (EVALUATION,)),
+    "tuning.objective": _tuning_block(_tuning_objective),
+    "tuning.vs_recommended": _tuning_block(lambda rows: tv.vs_recommended_table(rows, EVAL_CAMPAIGNS)),
+    "tuning.ranking": _tuning_block(lambda rows: tv.ranking_table(rows, EVAL_CAMPAIGNS)),
     "tuning.gains": Block(_tuning_gains),
-    "campaigns.bounded_time": Block(_bounded_time, ("bounded_time",)),
-    "campaigns.settling_worst": Block(_settling_worst, ("fxt_settling",)),
-    "campaigns.settling_summary": Block(_settling_summary, ("fxt_settling",)),
-    "campaigns.frequency_force": Block(lambda: _frequency("force"), ("disturbance_frequency",)),
-    "campaigns.frequency_moment": Block(lambda: _frequency("moment"), ("disturbance_frequency",)),
+    "campaigns.bounded_time": _campaign_block("bounded_time", cv.bounded_time),
+    "campaigns.settling_worst": _campaign_block("fxt_settling", cv.settling_worst),
+    "campaigns.settling_summary": _campaign_block("fxt_settling", cv.settling_summary),
+    "campaigns.frequency_force": _campaign_block("disturbance_frequency", lambda t: cv.frequency(t, "force")),
+    "campaigns.frequency_moment": _campaign_block("disturbance_frequency", lambda t: cv.frequency(t, "moment")),
 }
 
 

@@ -1,0 +1,148 @@
+"""The verdict tables of docs/campaigns.md, from the rows of the bundled claim campaigns
+(``fxt_settling``, ``disturbance_frequency``, ``bounded_time``): settling on the raw 3-D error
+(docs/design.md §13.7) against the step size and against the airframe's minimum time, and the
+rejection against the disturbance's frequency. Plain functions of a campaign's ``runs.parquet``
+table returning Markdown, so a notebook prints what the documentation prints
+(``print(bounded_time(read_runs("campaigns/bounded_time")))``); docs/regen.py writes them into
+the pages.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+
+__all__ = ["settling_worst", "settling_summary", "frequency", "bounded_time", "BOUND_C_S", "BAND_M", "LAW"]
+
+#: the constant the bounded-settling law is held to: settling <= 1.5 t_min + BOUND_C_S on every
+#: run of the bounded-time campaign (docs/design.md §4.2)
+BOUND_C_S = 2.75
+BAND_M = 0.05  # the campaign's settling band (settling.toml: settle_band_abs)
+
+
+
+def _col(t: pa.Table, key: str) -> np.ndarray:
+    return np.asarray(t.column(key).to_numpy(zero_copy_only=False))
+
+
+LAW = {"afxtdobc": "AFxTDOBC", "esobc": "ESOBC", "ftbc": "FTBC", "bc": "BC"}
+_PROFILE = {"recommended": "R", "paper": "P", "saturation_aware": "saturation_aware"}
+
+
+def _raw_settling(t: pa.Table) -> tuple[np.ndarray, np.ndarray]:
+    """Each run's raw 3-D settling time [s] (NaN when it did not settle or was not flown) and
+    whether it was flown."""
+    flown = _col(t, "outcome") == "flown"
+    settled = flown & (_col(t, "settled_raw_pos") == True)  # noqa: E712 (an object column: None where unscored)
+    return np.where(settled, _col(t, "settling_raw_s_pos").astype(float), np.nan), flown
+
+
+def _worst(ts: np.ndarray, flown: np.ndarray, m: np.ndarray) -> str:
+    """The worst settling time of the runs in ``m``; "lost" or "not settled" when one of them was,
+    "-" when there are none."""
+    if not np.any(m):
+        return "-"
+    if not np.all(flown[m]):
+        return "lost"
+    if np.any(np.isnan(ts[m])):
+        return "not settled"
+    return f"{np.max(ts[m]):.2f}"
+
+
+def settling_worst(t: pa.Table) -> str:
+    """docs/campaigns.md "Settling": the worst raw settling time over the 8 diagonals, without
+    disturbance, per step size, for each law with profile R and AFxTDOBC with P and saturation_aware."""
+    ts, flown = _raw_settling(t)
+    ctrl, prof = _col(t, "controller"), _col(t, "profile")
+    calm = _col(t, "mission.scenario.disturbances[1].scale") == 0
+    size = np.round(_col(t, "step_size_pos").astype(float), 3)
+    cols = [(c, "recommended") for c in LAW] + [("afxtdobc", "paper"), ("afxtdobc", "saturation_aware")]
+    lines = ["| step [m] | " + " | ".join(f"{LAW[c]} ({_PROFILE[p]})" for c, p in cols) + " |",
+             "|---|" + "---|" * len(cols)]
+    for d in sorted(set(size)):
+        cells = [_worst(ts, flown, calm & (size == d) & (ctrl == c) & (prof == p)) for c, p in cols]
+        lines.append(f"| {d:.3g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def settling_summary(t: pa.Table) -> str:
+    """docs/campaigns.md "Settling": per law, profile and disturbance, the worst raw settling time
+    from 0.1, 1 and 10 m, its growth from 1 to 10 m, the worst raw overshoot of the 1-10 m steps
+    and the runs lost."""
+    ts, flown = _raw_settling(t)
+    ctrl, prof = _col(t, "controller"), _col(t, "profile")
+    gust = _col(t, "mission.scenario.disturbances[1].scale") > 0
+    size = np.round(_col(t, "step_size_pos").astype(float), 3)
+    over = _col(t, "overshoot_raw_pct_pos").astype(float)
+    lines = ["| controller | profile | disturbance | t(0.1 m) | t(1 m) | t(10 m) | t(10)/t(1) "
+             "| overshoot, 1-10 m | lost |", "|---|---|---|---|---|---|---|---|---|"]
+    for dist in (False, True):
+        for p in ("recommended", "paper", "saturation_aware"):
+            for c in LAW:
+                m = (ctrl == c) & (prof == p) & (gust == dist)
+                t01, t1, t10 = (_worst(ts, flown, m & (size == d)) for d in (0.1, 1.0, 10.0))
+                ratio = f"{float(t10) / float(t1):.2f}" if "." in t10 and "." in t1 else "-"
+                big = m & flown & (size >= 1.0)
+                os_ = f"{np.nanmax(over[big]):.1f} %" if np.any(big) else "-"
+                lines.append(f"| {LAW[c]} | {_PROFILE[p]} | {'(4.1)' if dist else 'none'} | {t01} | {t1} | {t10} "
+                             f"| {ratio} | {os_} | {np.sum(m & ~flown)} |")
+    return "\n".join(lines) + "\n"
+
+
+def frequency(t: pa.Table, kind: str) -> str:
+    """docs/campaigns.md "Disturbance frequency": per frequency f (the force's freq_scale x 2 Hz,
+    the moment's x 1/6 Hz: the same f), each law's error and the two observers' relative errors,
+    with the force alone (window position RMSE, the translational observer) or the moment alone
+    (attitude RMSE over t >= t_from, the rotational observer)."""
+    ctrl = _col(t, "controller")
+    on = _col(t, f"mission.scenario.disturbances[{1 if kind == 'force' else 0}].scale") > 0
+    f = np.round(2.0 * _col(t, "mission.scenario.disturbances[1].freq_scale").astype(float), 12)
+    if kind == "force":
+        err = np.sqrt(sum(_col(t, f"rmse_window_{a}").astype(float) ** 2 for a in "xyz"))
+        obs = _col(t, "observer_trans_rel_rms_error_window_all")
+    else:
+        err = np.sqrt(sum(_col(t, f"attitude_rmse_{a}").astype(float) ** 2 for a in ("roll", "pitch", "yaw")))
+        obs = _col(t, "observer_rot_rel_rms_error_window_all")
+    lines = ["| f [Hz] | AFxTDOBC | ESOBC | FTBC | BC | AFxTDO error | ESO error |", "|---|---|---|---|---|---|---|"]
+    for fi in sorted(set(f[on])):
+        cell = {c: np.flatnonzero(on & (f == fi) & (ctrl == c))[0] for c in LAW}
+        cells = [f"{err[cell[c]]:.3g}" for c in LAW] + [f"{float(obs[cell[c]]):.3g}" for c in ("afxtdobc", "esobc")]
+        lines.append(f"| {fi:.3g} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def bounded_time(t: pa.Table, c_s: float = BOUND_C_S, band_m: float = BAND_M) -> str:
+    """docs/campaigns.md "Bounded time": per law and profile, without and with (4.1): the runs
+    settled, never settled and lost; those within 1.5 t_min + ``c_s``; the smallest c that holds
+    for every settled run; the flown runs whose raw overshoot passes 5 % of the step, and those
+    among them whose excursion also leaves the band (``band_m``); settling / t_min on steps of 5 m or more."""
+    ctrl, prof = _col(t, "controller"), _col(t, "profile")
+    gust = _col(t, "mission.scenario.disturbances[1].scale") > 0
+    ts, flown = _raw_settling(t)
+    settled = ~np.isnan(ts)
+    tmin = _col(t, "t_min_s_pos").astype(float)
+    size = _col(t, "step_size_pos").astype(float)
+    over_pct = np.nan_to_num(_col(t, "overshoot_raw_pct_pos").astype(float))
+    over = flown & (over_pct > 5.0)
+    over_band = over & (over_pct / 100.0 * size > band_m)
+    within = settled & (ts <= 1.5 * tmin + c_s)
+    big = size >= 5.0
+    lines = [f"| law, profile | case | settled / never / lost | within 1.5 `t_min` + {c_s:g} s | `c` [s] "
+             "| raw overshoot > 5 % (of them, past the band) | settling / `t_min`, steps of 5 m or more |",
+             "|---|---|---|---|---|---|---|"]
+    for p in ("saturation_aware", "recommended"):
+        for c in LAW:
+            if p != "recommended" and c != "afxtdobc":
+                continue
+            for dist in (False, True):
+                m = (ctrl == c) & (prof == p) & (gust == dist)
+                ok = m & settled
+                cs = f"{np.max(ts[ok] - 1.5 * tmin[ok]):.2f}" if ok.any() else "-"
+                ratio = ts[ok & big] / tmin[ok & big]
+                span = f"{np.min(ratio):.2f}-{np.max(ratio):.2f}" if ratio.size else "-"
+                lines.append(
+                    f"| {LAW[c]}, {'R' if p == 'recommended' else p} | {'(4.1)' if dist else 'none'} "
+                    f"| {np.sum(ok)} / {np.sum(m & flown & ~settled)} / {np.sum(m & ~flown)} "
+                    f"| {np.sum(m & within)} of {np.sum(m)} | {cs} | {np.sum(m & over)} ({np.sum(m & over_band)}) "
+                    f"| {span} |")
+    return "\n".join(lines) + "\n"
