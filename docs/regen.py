@@ -259,6 +259,16 @@ class Block:
     data: tuple[str, ...] = ()  # the stored campaigns it reads
 
 
+def _band(mission: str) -> float:
+    """A bundled mission's absolute settling band [m]."""
+    from fxt_offboard.mission import load_mission
+
+    band = load_mission(mission).metrics.settle_band_abs
+    if band is None:
+        raise SystemExit(f"mission {mission}: no settle_band_abs")
+    return float(band)
+
+
 def _campaign_block(name: str, render: Callable[[pa.Table], str]) -> Block:
     return Block(lambda: render(stored(name)), (name,))
 
@@ -285,7 +295,7 @@ BLOCKS: Mapping[str, Block] = {
     "tuning.vs_recommended": _tuning_block(lambda rows: tv.vs_recommended_table(rows, EVAL_CAMPAIGNS)),
     "tuning.ranking": _tuning_block(lambda rows: tv.ranking_table(rows, EVAL_CAMPAIGNS)),
     "tuning.gains": Block(_tuning_gains),
-    "campaigns.bounded_time": _campaign_block("bounded_time", cv.bounded_time),
+    "campaigns.bounded_time": _campaign_block("bounded_time", lambda t: cv.bounded_time(t, _band("settling"))),
     "campaigns.settling_worst": _campaign_block("fxt_settling", cv.settling_worst),
     "campaigns.settling_summary": _campaign_block("fxt_settling", cv.settling_summary),
     "campaigns.frequency_force": _campaign_block("disturbance_frequency", lambda t: cv.frequency(t, "force")),
@@ -305,12 +315,17 @@ DATASETS = (*CAMPAIGNS, EVALUATION)
 
 
 def stale_data() -> list[str]:
-    """The stored datasets flown from another version of their inputs (or missing)."""
-    out = []
+    """A line for each stored dataset flown from another version of its inputs, or missing."""
+    return list(_stale().values())
+
+
+def _stale() -> dict[str, str]:
+    """{dataset: why it is stale} (see :func:`stale_data`)."""
+    out = {}
     for name in DATASETS:
         meta = DATA / f"{name}.json"
         if not (meta.exists() and (DATA / f"{name}.parquet").exists()):
-            out.append(f"docs/data/{name}.parquet: missing (python docs/regen.py --fly {name})")
+            out[name] = f"docs/data/{name}.parquet: missing (python docs/regen.py --fly {name})"
             continue
         have = json.loads(meta.read_text())
         if name == EVALUATION:
@@ -318,8 +333,8 @@ def stale_data() -> list[str]:
         else:
             same = have["campaign_digest"] == campaign(name).digest
         if not same:
-            out.append(f"docs/data/{name}.parquet: flown from other inputs than today's "
-                       f"(python docs/regen.py --fly {name})")
+            out[name] = (f"docs/data/{name}.parquet: flown from other inputs than today's "
+                         f"(python docs/regen.py --fly {name})")
     return out
 
 
@@ -385,8 +400,9 @@ def main(argv: list[str] | None = None) -> int:
                 fly_evaluation(args.quiet)
             else:
                 fly(name, args.quiet)
-    problems = stale_data()
-    changed = regenerate(write=not args.check, skip={p.split("/")[-1].split(".")[0] for p in problems})
+    stale = _stale()
+    problems = list(stale.values())
+    changed = regenerate(write=not args.check, skip=set(stale))
     if args.check:
         for line in problems + [f"{c}: stale (python docs/regen.py)" for c in changed]:
             print(line)

@@ -12,12 +12,11 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-__all__ = ["settling_worst", "settling_summary", "frequency", "bounded_time", "BOUND_C_S", "BAND_M", "LAW"]
+__all__ = ["settling_worst", "settling_summary", "frequency", "bounded_time", "BOUND_C_S", "LAW"]
 
 #: the constant the bounded-settling law is held to: settling <= 1.5 t_min + BOUND_C_S on every
 #: run of the bounded-time campaign (docs/design.md §4.2)
 BOUND_C_S = 2.75
-BAND_M = 0.05  # the campaign's settling band (settling.toml: settle_band_abs)
 
 
 
@@ -83,7 +82,7 @@ def settling_summary(t: pa.Table) -> str:
                 t01, t1, t10 = (_worst(ts, flown, m & (size == d)) for d in (0.1, 1.0, 10.0))
                 ratio = f"{float(t10) / float(t1):.2f}" if "." in t10 and "." in t1 else "-"
                 big = m & flown & (size >= 1.0)
-                os_ = f"{np.nanmax(over[big]):.1f} %" if np.any(big) else "-"
+                os_ = f"{np.nanmax(over[big]):.1f} %" if np.any(np.isfinite(over[big])) else "-"
                 lines.append(f"| {LAW[c]} | {_PROFILE[p]} | {'(4.1)' if dist else 'none'} | {t01} | {t1} | {t10} "
                              f"| {ratio} | {os_} | {np.sum(m & ~flown)} |")
     return "\n".join(lines) + "\n"
@@ -104,25 +103,38 @@ def frequency(t: pa.Table, kind: str) -> str:
         err = np.sqrt(sum(_col(t, f"attitude_rmse_{a}").astype(float) ** 2 for a in ("roll", "pitch", "yaw")))
         obs = _col(t, "observer_rot_rel_rms_error_window_all")
     lines = ["| f [Hz] | AFxTDOBC | ESOBC | FTBC | BC | AFxTDO error | ESO error |", "|---|---|---|---|---|---|---|"]
+    flown = _col(t, "outcome") == "flown"
     for fi in sorted(set(f[on])):
-        cell = {c: np.flatnonzero(on & (f == fi) & (ctrl == c))[0] for c in LAW}
-        cells = [f"{err[cell[c]]:.3g}" for c in LAW] + [f"{float(obs[cell[c]]):.3g}" for c in ("afxtdobc", "esobc")]
+        cell = {}
+        for c in LAW:
+            idx = np.flatnonzero(on & (f == fi) & (ctrl == c))
+            if idx.size != 1:
+                raise ValueError(f"{idx.size} runs of {c} at {fi:g} Hz: one expected (one profile, one draw)")
+            cell[c] = int(idx[0])
+
+        def num(v: float, i: int) -> str:
+            return f"{float(v):.3g}" if flown[i] else "lost"
+
+        cells = [num(err[cell[c]], cell[c]) for c in LAW] + [num(obs[cell[c]], cell[c]) for c in ("afxtdobc", "esobc")]
         lines.append(f"| {fi:.3g} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
-def bounded_time(t: pa.Table, c_s: float = BOUND_C_S, band_m: float = BAND_M) -> str:
+def bounded_time(t: pa.Table, band_m: float, c_s: float = BOUND_C_S) -> str:
     """docs/campaigns.md "Bounded time": per law and profile, without and with (4.1): the runs
     settled, never settled and lost; those within 1.5 t_min + ``c_s``; the smallest c that holds
     for every settled run; the flown runs whose raw overshoot passes 5 % of the step, and those
-    among them whose excursion also leaves the band (``band_m``); settling / t_min on steps of 5 m or more."""
+    among them whose excursion also leaves the settling band ``band_m`` [m] (the mission's
+    ``settle_band_abs``); settling / t_min on steps of 5 m or more."""
     ctrl, prof = _col(t, "controller"), _col(t, "profile")
     gust = _col(t, "mission.scenario.disturbances[1].scale") > 0
     ts, flown = _raw_settling(t)
     settled = ~np.isnan(ts)
     tmin = _col(t, "t_min_s_pos").astype(float)
     size = _col(t, "step_size_pos").astype(float)
-    over_pct = np.nan_to_num(_col(t, "overshoot_raw_pct_pos").astype(float))
+    over_pct = _col(t, "overshoot_raw_pct_pos").astype(float)
+    if np.any(flown & ~np.isfinite(over_pct)):
+        raise ValueError("a flown run without a raw overshoot: the table would count it as none")
     over = flown & (over_pct > 5.0)
     over_band = over & (over_pct / 100.0 * size > band_m)
     within = settled & (ts <= 1.5 * tmin + c_s)
@@ -132,8 +144,6 @@ def bounded_time(t: pa.Table, c_s: float = BOUND_C_S, band_m: float = BAND_M) ->
              "|---|---|---|---|---|---|---|"]
     for p in ("saturation_aware", "recommended"):
         for c in LAW:
-            if p != "recommended" and c != "afxtdobc":
-                continue
             for dist in (False, True):
                 m = (ctrl == c) & (prof == p) & (gust == dist)
                 ok = m & settled

@@ -32,8 +32,21 @@ regen = _regen()
 
 @pytest.mark.slow
 def test_every_generated_block_of_docs_is_current():
-    assert regen.stale_data() == []
-    assert regen.regenerate(write=False) == []
+    stale, blocks = regen.stale_data(), regen.regenerate(write=False)
+    assert (stale, blocks) == ([], [])
+
+
+def test_the_bounded_time_verdict_of_the_docs_holds_on_the_stored_rows():
+    # (docs/campaigns.md "Bounded time", design §4.2: the prose's claim, held to the rows)
+    from fxt_offboard.campaign.verdicts import BOUND_C_S
+
+    rows = [r for r in regen.stored("bounded_time").to_pylist()
+            if r["controller"] == "afxtdobc" and r["profile"] == "saturation_aware"]
+    assert len(rows) == 192 and all(r["outcome"] == "flown" and r["settled_raw_pos"] for r in rows)
+    assert all(r["settling_raw_s_pos"] <= 1.5 * r["t_min_s_pos"] + BOUND_C_S for r in rows)
+    band = regen._band("settling")
+    assert all(r["overshoot_raw_pct_pos"] <= 5.0 or r["overshoot_raw_pct_pos"] / 100 * r["step_size_pos"] <= band
+               for r in rows)
 
 
 def test_a_number_edited_by_hand_in_a_block_is_found_and_rewritten(tmp_path):
@@ -65,13 +78,22 @@ def _same(a, b) -> bool:
 @pytest.mark.parametrize("name", regen.DATASETS)
 def test_a_sample_of_a_stored_dataset_flown_again_gives_its_stored_rows(name):
     rows = regen.stored(name).to_pylist()
-    # (the first, last and two middle runs, and the first run of each outcome but flown)
-    picks = {0, len(rows) // 3, 2 * len(rows) // 3, len(rows) - 1}
+    # (the first and the last run of each campaign, law, profile and disturbance case, and the
+    # first run of each outcome but flown)
+    cells: dict = {}
+    for i, r in enumerate(rows):
+        key = (r.get("campaign"), r["controller"], r["profile"], r.get("mission.scenario.disturbances[1].scale"))
+        cells.setdefault(key, []).append(i)
+    picks = {i for idx in cells.values() for i in (idx[0], idx[-1])}
     for kind in sorted({r["outcome"] for r in rows} - {"flown"}):
         picks.add(next(i for i, r in enumerate(rows) if r["outcome"] == kind))
     for i in sorted(picks):
         old = rows[i]
         camp, spec = regen.respec(name, old)
         (new,) = fly_specs(camp, [spec])
-        differ = [k for k in new if k in old and not _same(old[k], new[k])]
+        assert set(new) <= set(old), f"row {i}: columns the stored row lacks: {sorted(set(new) - set(old))}"
+        # (a stored row carries every column of its table: those of other laws are empty)
+        missing = {k for k, v in old.items() if v is not None} - set(new) - {"campaign", "profile"}
+        assert not missing, f"row {i}: {sorted(missing)} no longer flown"
+        differ = [k for k in new if not _same(old[k], new[k])]
         assert not differ, f"row {i}: {[(k, old[k], new[k]) for k in differ[:5]]}"
