@@ -15,9 +15,10 @@ CAMPAIGN.json naming the campaign file's digest it was flown from).
                                          profiles), all or those named; store their rows, then
                                          rewrite every block
 
-tests/unit/test_docs_numbers.py runs --check, and flies a sample of every stored campaign's runs
-again to hold the stored rows to what the code flies today: a change of the code that moves a
-number in docs fails the suite until this script has been run.
+--check also redraws the campaign figures of docs/campaigns/ from the stored rows and compares
+them byte for byte. tests/unit/test_docs_numbers.py runs the check, and flies a sample of every
+stored dataset's runs again to hold the stored rows to what the code flies today: a change of the
+code that moves a number in docs fails the suite until this script has been run.
 """
 
 from __future__ import annotations
@@ -338,6 +339,29 @@ def _stale() -> dict[str, str]:
     return out
 
 
+def stale_figures() -> list[str]:
+    """The figures of docs/campaigns/ that the campaign report of today's code, drawn from the
+    stored rows, would draw otherwise (matplotlib's PNG output is byte for byte the same for the
+    same input and version)."""
+    from fxt_offboard.campaign.report import campaign_report
+    from fxt_offboard.campaign.runner import RUNS
+
+    out = []
+    for name, st in CAMPAIGNS.items():
+        if not st.figures or not (DATA / f"{name}.parquet").exists():
+            continue
+        with tempfile.TemporaryDirectory() as tmp:
+            folder = Path(tmp) / name
+            folder.mkdir()
+            shutil.copyfile(DATA / f"{name}.parquet", folder / RUNS)
+            campaign_report(campaign(name), folder)
+            for doc_file, report_file in st.figures.items():
+                if (folder / report_file).read_bytes() != (DOCS / "campaigns" / doc_file).read_bytes():
+                    out.append(f"docs/campaigns/{doc_file}: not what today's report draws from "
+                               f"docs/data/{name}.parquet (python docs/regen.py --fly {name})")
+    return out
+
+
 def respec(name: str, row: Mapping) -> tuple:
     """(campaign, RunSpec) that flies a stored row of dataset ``name`` again."""
     from fxt_offboard.campaign.spec import expand
@@ -401,7 +425,7 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 fly(name, args.quiet)
     stale = _stale()
-    problems = list(stale.values())
+    problems = list(stale.values()) + (stale_figures() if args.check else [])
     changed = regenerate(write=not args.check, skip=set(stale))
     if args.check:
         for line in problems + [f"{c}: stale (python docs/regen.py)" for c in changed]:

@@ -32,7 +32,7 @@ regen = _regen()
 
 @pytest.mark.slow
 def test_every_generated_block_of_docs_is_current():
-    stale, blocks = regen.stale_data(), regen.regenerate(write=False)
+    stale, blocks = regen.stale_data() + regen.stale_figures(), regen.regenerate(write=False)
     assert (stale, blocks) == ([], [])
 
 
