@@ -24,6 +24,7 @@ code that moves a number in docs fails the suite until this script has been run.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import hashlib
 import json
@@ -53,9 +54,16 @@ class Stored:
 
     used_by: str
     figures: Mapping[str, str] = field(default_factory=dict)
+    source: str | None = None  # the bundled campaign flown (default: the dataset's own name)
+    seed: int | None = None  # its seed replaced (another draw of the same envelope)
 
 
 CAMPAIGNS: Mapping[str, Stored] = {
+    "robustness": Stored("docs/campaigns.md, Robustness", {
+        "robustness_box.png": "rmse_window_box.png",
+        "robustness_vs_force_frequency.png": "rmse_vs_mission_scenario_disturbances_1__freq_scale.png"}),
+    "robustness_777": Stored("docs/campaigns.md, Robustness (the same envelope, seed 777)", source="robustness",
+                             seed=777),
     "bounded_time": Stored("docs/campaigns.md, Bounded time"),
     "fxt_settling": Stored("docs/campaigns.md, Settling: claim (a)",
                            {"settling_vs_step.png": "settling_vs_step.png"}),
@@ -76,18 +84,23 @@ EVALUATION = "evaluation"
 
 
 def campaign(name: str):  # -> fxt_offboard.campaign.spec.Campaign
+    """The bundled campaign ``name``, or the one a stored dataset of that name flies."""
     from fxt_offboard.campaign.spec import campaigns_dir, load_campaign
 
-    return load_campaign(campaigns_dir() / f"{name}.toml")
+    st = CAMPAIGNS.get(name)
+    camp = load_campaign(campaigns_dir() / f"{st.source if st and st.source else name}.toml")
+    return dataclasses.replace(camp, seed=st.seed) if st and st.seed is not None else camp
+
+
+def campaign_digest(name: str) -> str:
+    """What a stored campaign dataset was flown from: its campaign's digest, and the seed it replaced."""
+    st = CAMPAIGNS[name]
+    camp = campaign(name)
+    return camp.digest if st.seed is None else hashlib.sha256(f"{camp.digest} seed {st.seed}".encode()).hexdigest()
 
 
 def stored(name: str) -> pa.Table:
     return pq.read_table(DATA / f"{name}.parquet")
-
-
-def stored_digest(name: str) -> str | None:
-    path = DATA / f"{name}.json"
-    return json.loads(path.read_text())["campaign_digest"] if path.exists() else None
 
 
 def fly(name: str, quiet: bool = False) -> None:
@@ -112,7 +125,8 @@ def fly(name: str, quiet: bool = False) -> None:
             for doc_file, report_file in figures.items():
                 shutil.copyfile(res.out / report_file, DOCS / "campaigns" / doc_file)
     (DATA / f"{name}.json").write_text(json.dumps(
-        {"campaign": f"missions/campaigns/{name}.toml", "campaign_digest": camp.digest, "runs": res.runs,
+        {"campaign": f"missions/campaigns/{CAMPAIGNS[name].source or name}.toml", "seed": camp.seed,
+         "campaign_digest": campaign_digest(name), "runs": res.runs,
          "used_by": CAMPAIGNS[name].used_by, "regenerate": f"python docs/regen.py --fly {name}"}, indent=1) + "\n")
 
 
@@ -270,6 +284,11 @@ def _band(mission: str) -> float:
     return float(band)
 
 
+def _seeds() -> dict[str, pa.Table]:
+    """The robustness campaign's two draws, by seed."""
+    return {f"seed {campaign(n).seed}": stored(n) for n in ("robustness", "robustness_777")}
+
+
 def _campaign_block(name: str, render: Callable[[pa.Table], str]) -> Block:
     return Block(lambda: render(stored(name)), (name,))
 
@@ -296,6 +315,9 @@ BLOCKS: Mapping[str, Block] = {
     "tuning.vs_recommended": _tuning_block(lambda rows: tv.vs_recommended_table(rows, EVAL_CAMPAIGNS)),
     "tuning.ranking": _tuning_block(lambda rows: tv.ranking_table(rows, EVAL_CAMPAIGNS)),
     "tuning.gains": Block(_tuning_gains),
+    "campaigns.robustness": Block(lambda: cv.robustness_table(_seeds()), ("robustness", "robustness_777")),
+    "campaigns.robustness_paired": Block(lambda: cv.robustness_paired(_seeds()), ("robustness", "robustness_777")),
+    "campaigns.robustness_by_frequency": _campaign_block("robustness", cv.robustness_by_frequency),
     "campaigns.bounded_time": _campaign_block("bounded_time", lambda t: cv.bounded_time(t, _band("settling"))),
     "campaigns.settling_worst": _campaign_block("fxt_settling", cv.settling_worst),
     "campaigns.settling_summary": _campaign_block("fxt_settling", cv.settling_summary),
@@ -332,7 +354,7 @@ def _stale() -> dict[str, str]:
         if name == EVALUATION:
             same = have["digest"] == evaluation_digest()
         else:
-            same = have["campaign_digest"] == campaign(name).digest
+            same = have["campaign_digest"] == campaign_digest(name)
         if not same:
             out[name] = (f"docs/data/{name}.parquet: flown from other inputs than today's "
                          f"(python docs/regen.py --fly {name})")

@@ -9,10 +9,15 @@ the pages.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import numpy as np
 import pyarrow as pa
 
-__all__ = ["settling_worst", "settling_summary", "frequency", "bounded_time", "BOUND_C_S", "LAW"]
+from fxt_offboard.campaign.rows import column, flown_mask, window_pos_rmse
+
+__all__ = ["settling_worst", "settling_summary", "frequency", "bounded_time", "robustness_table", "robustness_paired",
+           "robustness_by_frequency", "FORCE_BANDS", "BOUND_C_S", "LAW"]
 
 #: the constant the bounded-settling law is held to: settling <= 1.5 t_min + BOUND_C_S on every
 #: run of the bounded-time campaign (docs/design.md §4.2)
@@ -155,4 +160,81 @@ def bounded_time(t: pa.Table, band_m: float, c_s: float = BOUND_C_S) -> str:
                     f"| {np.sum(ok)} / {np.sum(m & flown & ~settled)} / {np.sum(m & ~flown)} "
                     f"| {np.sum(m & within)} of {np.sum(m)} | {cs} | {np.sum(m & over)} ({np.sum(m & over_band)}) "
                     f"| {span} |")
+    return "\n".join(lines) + "\n"
+
+
+def _robust_cells(t: pa.Table, c: str) -> tuple[np.ndarray, np.ndarray]:
+    m = _col(t, "controller") == c
+    return m, m & flown_mask(t)
+
+
+def robustness_table(tables: Mapping[str, pa.Table]) -> str:
+    """docs/campaigns.md "Robustness": per law, its runs and the runs it lost with each seed's
+    table (``{label: table}``, the first the reference), and over the first table's flown runs the
+    window position RMSE (median [p5, p95]), the window yaw RMSE (median) and the share of rotor
+    samples at a limit."""
+    first = next(iter(tables.values()))
+    pos, yaw, sat = window_pos_rmse(first), column(first, "rmse_window_yaw"), column(first, "effort_saturation_frac")
+    lines = [f"| controller | runs | lost ({' / '.join(tables)}) | window position RMSE [m], median [p5, p95] "
+             "| window yaw RMSE [rad], median | rotor samples at a limit |", "|---|---|---|---|---|---|"]
+    for c in LAW:
+        m, ok = _robust_cells(first, c)
+        lost = " / ".join(str(int(np.sum(_robust_cells(t, c)[0] & ~flown_mask(t)))) for t in tables.values())
+        p5, med, p95 = np.percentile(pos[ok], [5, 50, 95])
+        lines.append(f"| {LAW[c]} | {int(np.sum(m))} | {lost} | {med:.3f} [{p5:.3f}, {p95:.3f}] "
+                     f"| {np.median(yaw[ok]):.4f} | {100 * np.mean(sat[ok]):.2f} % |")
+    return "\n".join(lines) + "\n"
+
+
+def robustness_paired(tables: Mapping[str, pa.Table]) -> str:
+    """docs/campaigns.md "Robustness": every pair of laws scenario by scenario in each table
+    (:func:`fxt_offboard.campaign.paired.paired`: the first's win rate and the paired mean
+    difference of the window position RMSE, with 95 % bootstrap intervals), the tables side by
+    side, and each table's ranking."""
+    from fxt_offboard.campaign.paired import paired
+
+    results = {label: paired(t) for label, t in tables.items()}
+    pairs = [(q["a"], q["b"]) for q in next(iter(results.values()))["pairs"]]
+    lines = ["| first | second | first wins | paired mean difference of the window position RMSE [m] |",
+             "|---|---|---|---|"]
+    for a, b in pairs:
+        qs = [next(q for q in r["pairs"] if (q["a"], q["b"]) == (a, b)) for r in results.values()]
+        wins = " / ".join(f"{100 * q['win_rate']:.0f} % [{100 * q['win_ci'][0]:.0f}, {100 * q['win_ci'][1]:.0f}]"
+                          for q in qs)
+        diffs = " / ".join(f"{q['mean_diff']:+.3f} [{q['diff_ci'][0]:+.3f}, {q['diff_ci'][1]:+.3f}]" for q in qs)
+        lines.append(f"| {LAW.get(a, a)} | {LAW.get(b, b)} | {wins} | {diffs} |")
+    lines.append("")
+    lines += [f"Ranking, {label}: {r['ranking']}" for label, r in results.items()]
+    return "\n".join(lines) + "\n"
+
+
+#: the force's frequency bands of the robustness verdict [Hz]
+FORCE_BANDS = ((0.1, 0.5), (0.5, 1.0), (1.0, 3.0))
+
+
+def robustness_by_frequency(t: pa.Table, ref: str = "afxtdobc") -> str:
+    """docs/campaigns.md "Robustness": ``ref`` against each other law over the same draws: the share
+    in which its window position RMSE is the lower and the ratio other / ``ref`` (median [p5, p95]
+    over all draws, median per band of the force's frequency, :data:`FORCE_BANDS`), over the draws
+    both flew."""
+    f = 2.0 * column(t, "mission.scenario.disturbances[1].freq_scale")
+    scen, ctrl, ok = _col(t, "scenario"), _col(t, "controller"), flown_mask(t)
+    pos = window_pos_rmse(t)
+    by = {(c, int(s)): (p, f_) for c, s, p, f_, k in zip(ctrl, scen, pos, f, ok) if k}
+    n_band = [int(np.sum((ctrl == ref) & (f >= lo) & (f < hi if hi < FORCE_BANDS[-1][1] else f <= hi)))
+              for lo, hi in FORCE_BANDS]
+    heads = [f"force {lo:g}-{hi:g} Hz ({n})" for (lo, hi), n in zip(FORCE_BANDS, n_band)]
+    lines = [f"| {LAW[ref]} against | all draws | " + " | ".join(heads) + " |", "|---|---|" + "---|" * len(heads)]
+    for c in LAW:
+        if c == ref:
+            continue
+        pairs = [(by[(ref, s)][0], p, fr) for (cc, s), (p, fr) in by.items() if cc == c and (ref, s) in by]
+        a, b, fr = (np.array(x) for x in zip(*pairs))
+        r = b / a
+        p5, med, p95 = np.percentile(r, [5, 50, 95])
+        cells = [f"{100 * np.mean(a < b):.0f} %, ratio {med:.2f} [{p5:.2f}, {p95:.2f}]"]
+        for lo, hi in FORCE_BANDS:
+            m = (fr >= lo) & ((fr < hi) if hi < FORCE_BANDS[-1][1] else (fr <= hi))
+            cells.append(f"{100 * np.mean(a[m] < b[m]):.0f} %, {np.median(r[m]):.2f}" if m.any() else "-")
+        lines.append(f"| {LAW[c]} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
