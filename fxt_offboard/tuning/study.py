@@ -278,7 +278,7 @@ def run_study(cfg: TuneConfig, client: Client, study: optuna.Study | None = None
                         if progress is not None:
                             progress(dataclasses.replace(report, done=finished_trials(study), total=cfg.trials,
                                                          elapsed_s=time.perf_counter() - t0))
-                    if _room(study, cfg):
+                    while len(pending) < n_flight and _room(study, cfg):  # (a trial ends, not a batch)
                         launch()
                 if finished_trials(study) >= cfg.trials or not study.get_trials(deepcopy=False,
                                                                                   states=(TrialState.RUNNING,)):

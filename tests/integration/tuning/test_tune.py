@@ -55,6 +55,12 @@ def _finished(db: Path, name: str) -> list[optuna.trial.FrozenTrial]:
     return study.get_trials(states=(TrialState.COMPLETE, TrialState.PRUNED))
 
 
+def _most_in_flight(trials: list[optuna.trial.FrozenTrial]) -> int:
+    """The most finished trials that were running at one moment (from their start and end times)."""
+    spans = [(t.datetime_start, t.datetime_complete) for t in trials]
+    return max(sum(1 for a, b in spans if a <= start < b) for start, _ in spans)
+
+
 @pytest.mark.timeout(300)
 def test_a_tiny_study_end_to_end_writes_a_profile_that_loads_and_flies_its_recorded_objective(tmp_path):
     (tmp_path / "tiny.toml").write_text(TINY)
@@ -67,6 +73,9 @@ def test_a_tiny_study_end_to_end_writes_a_profile_that_loads_and_flies_its_recor
     assert {p.name for p in out.iterdir()} >= {"tuned-bc.toml", "trials.json", "history.png", "importances.png"}
     trials = json.loads((out / "trials.json").read_text())
     assert len(trials) == 4 and trials[0]["user_attrs"]["origin"] == "the gains of recommended"
+    # with at most workers + 1 trials in flight, though each trial is two batches (a trial that
+    # ends makes room for one, not each batch)
+    assert _most_in_flight(_finished(tmp_path / "tune.db", "bc-tiny")) <= 2
     # Then the profile loads through the strict loader, with its provenance
     prof = load_profile(out / "tuned-bc.toml")
     text = (out / "tuned-bc.toml").read_text()
@@ -147,6 +156,7 @@ def test_a_study_killed_mid_way_resumes_from_sqlite_with_its_finished_trials_kep
     study = optuna.load_study(study_name="bc-tiny", storage=f"sqlite:///{db}")
     assert not study.get_trials(states=(TrialState.RUNNING,))
     assert f"{len(before) + 2} trials (2 flown now)" in r.stdout
+    assert _most_in_flight(after) == 1  # (--in-flight 1)
 
 
 def _safe_finished(db: Path) -> list:
