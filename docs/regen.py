@@ -289,6 +289,13 @@ def _seeds() -> dict[str, pa.Table]:
     return {f"seed {campaign(n).seed}": stored(n) for n in ("robustness", "robustness_777")}
 
 
+def _factors(name: str) -> list[str]:
+    """The sampled factors of a stored campaign, one key per grid axis (as its summary pairs them)."""
+    from fxt_offboard.campaign.report import varied_columns
+
+    return varied_columns(campaign(name), stored(name), first_key_only=True)
+
+
 def _campaign_block(name: str, render: Callable[[pa.Table], str]) -> Block:
     return Block(lambda: render(stored(name)), (name,))
 
@@ -318,6 +325,10 @@ BLOCKS: Mapping[str, Block] = {
     "campaigns.robustness": Block(lambda: cv.robustness_table(_seeds()), ("robustness", "robustness_777")),
     "campaigns.robustness_paired": Block(lambda: cv.robustness_paired(_seeds()), ("robustness", "robustness_777")),
     "campaigns.robustness_by_frequency": _campaign_block("robustness", cv.robustness_by_frequency),
+    "campaigns.robustness_lost": Block(lambda: cv.robustness_lost(_seeds()), ("robustness", "robustness_777")),
+    "campaigns.robustness_losses": Block(lambda: cv.robustness_losses(_seeds(), _factors("robustness")),
+                                         ("robustness", "robustness_777")),
+    "campaigns.robustness_factors": Block(lambda: cv.robustness_factors(_seeds()), ("robustness", "robustness_777")),
     "campaigns.bounded_time": _campaign_block("bounded_time", lambda t: cv.bounded_time(t, _band("settling"))),
     "campaigns.settling_worst": _campaign_block("fxt_settling", cv.settling_worst),
     "campaigns.settling_summary": _campaign_block("fxt_settling", cv.settling_summary),

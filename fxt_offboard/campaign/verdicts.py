@@ -9,7 +9,7 @@ the pages.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 import pyarrow as pa
@@ -17,7 +17,7 @@ import pyarrow as pa
 from fxt_offboard.campaign.rows import column, flown_mask, window_pos_rmse
 
 __all__ = ["settling_worst", "settling_summary", "frequency", "bounded_time", "robustness_table", "robustness_paired",
-           "robustness_by_frequency", "FORCE_BANDS", "BOUND_C_S", "LAW"]
+           "robustness_by_frequency", "robustness_lost", "robustness_factors", "robustness_losses", "FORCE_BANDS", "LAG_BANDS", "BOUND_C_S", "LAW"]
 
 #: the constant the bounded-settling law is held to: settling <= 1.5 t_min + BOUND_C_S on every
 #: run of the bounded-time campaign (docs/design.md §4.2)
@@ -237,4 +237,95 @@ def robustness_by_frequency(t: pa.Table, ref: str = "afxtdobc") -> str:
             m = (fr >= lo) & ((fr < hi) if hi < FORCE_BANDS[-1][1] else (fr <= hi))
             cells.append(f"{100 * np.mean(a[m] < b[m]):.0f} %, {np.median(r[m]):.2f}" if m.any() else "-")
         lines.append(f"| {LAW[c]} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+#: how a lost run's reason reads in the robustness verdict (the words of fxt_offboard.mission.loss)
+_LOSS_KINDS = (("hit the ground", "ground contact"), ("from the reference path", "off the path"),
+               ("deg beyond", "tilt"))
+
+
+def _loss_kind(outcome: str, reason: str | None) -> str:
+    return next((kind for words, kind in _LOSS_KINDS if reason and words in reason), outcome)
+
+
+def robustness_lost(tables: Mapping[str, pa.Table]) -> str:
+    """docs/campaigns.md "Robustness": per law and seed (``{label: table}``), the runs not flown and
+    what ended them (the first rule that fired: ground contact at speed, off the reference path,
+    tilt past the failure detector's limit; or the outcome when it is not ``lost_control``)."""
+    lines = ["| controller | " + " | ".join(f"lost, {label}" for label in tables) + " |",
+             "|---|" + "---|" * len(tables)]
+    for c in LAW:
+        cells = []
+        for t in tables.values():
+            m = (_col(t, "controller") == c) & ~flown_mask(t)
+            kinds = [_loss_kind(o, r) for o, r in zip(_col(t, "outcome")[m], _col(t, "outcome_reason")[m])]
+            what = ", ".join(f"{kinds.count(k)} {k}" for k in sorted(set(kinds), key=kinds.index))
+            cells.append(f"{len(kinds)}" + (f" ({what})" if kinds else ""))
+        lines.append(f"| {LAW[c]} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+#: the motor-lag bands of the robustness verdict [s]
+LAG_BANDS = ((0.0005, 0.01), (0.01, 0.02), (0.02, 0.03))
+#: how near the nominal mass a draw is "the mass right" in the robustness verdict (scale - 1)
+MASS_TOLS = (0.02, 0.05)
+
+
+def robustness_factors(tables: Mapping[str, pa.Table], ref: str = "afxtdobc", weakest: str = "bc") -> str:
+    """docs/campaigns.md "Robustness", the verdict's figures per seed (``{label: table}``): in how
+    many draws each law has the lowest window position RMSE of the four (a draw counts where all
+    four flew), how often ``ref`` beats ``weakest`` per band of motor lag (:data:`LAG_BANDS`), how
+    often ``weakest`` beats ``ref`` in the top force band with the mass near nominal (:data:`MASS_TOLS`), and
+    the mass mismatch's mark on ``weakest`` (the median window mean z error of its flown runs and
+    the correlation of its window z RMSE with the mass mismatch, the distance of the mass scale from 1)."""
+    lines = ["| | " + " | ".join(tables) + " |", "|---|" + "---|" * len(tables)]
+    rows: dict[str, list[str]] = {}
+    for t in tables.values():
+        ctrl, scen, ok, pos = _col(t, "controller"), _col(t, "scenario"), flown_mask(t), window_pos_rmse(t)
+        by = {(str(c), int(s)): p for c, s, p, k in zip(ctrl, scen, pos, ok) if k}
+        draws = sorted({s for _, s in by if all((c, s) in by for c in LAW)})
+        best = [min(LAW, key=lambda c, s=s: by[(c, s)]) for s in draws]
+        rows.setdefault("lowest error of the four (draws all four flew)", []).append(
+            ", ".join(f"{LAW[c]} {best.count(c)}" for c in LAW)
+            + f" of {len(draws)} ({LAW[ref]} {100 * best.count(ref) / max(len(draws), 1):.0f} %)")
+        lag = {int(s): v for s, v, c in zip(scen, column(t, "mission.scenario.motor_lag"), ctrl) if c == ref}
+        wins = []
+        for lo, hi in LAG_BANDS:
+            sel = [s for s in draws if lo <= lag[s] <= hi]
+            wins.append(f"{100 * np.mean([by[(ref, s)] < by[(weakest, s)] for s in sel]):.0f}" if sel else "-")
+        bands = " / ".join(f"{lo * 1e3:g}-{hi * 1e3:g}" for lo, hi in LAG_BANDS)
+        rows.setdefault(f"{LAW[ref]} below {LAW[weakest]}, motor lag {bands} ms", []).append(
+            " / ".join(wins) + " % of the draws")
+        f = {int(s): 2.0 * v for s, v, c in zip(scen, column(t, "mission.scenario.disturbances[1].freq_scale"), ctrl)
+             if c == ref}
+        mass_of = {int(s): v for s, v, c in zip(scen, column(t, "mission.scenario.mass_scale"), ctrl) if c == ref}
+        cells = []
+        for tol in MASS_TOLS:
+            sel = [s for s in draws if f[s] >= FORCE_BANDS[-1][0] and abs(mass_of[s] - 1.0) <= tol]
+            cells.append(f"{100 * np.mean([by[(weakest, s)] < by[(ref, s)] for s in sel]):.0f} % of {len(sel)}"
+                         if sel else "-")
+        lo, hi = FORCE_BANDS[-1]
+        tols = " / ".join(f"{100 * x:g}" for x in MASS_TOLS)
+        rows.setdefault(f"{LAW[weakest]} below {LAW[ref]}, force {lo:g}-{hi:g} Hz, mass within {tols} %", []).append(
+            " / ".join(cells))
+        w = (ctrl == weakest) & ok
+        mz, z = column(t, "mean_error_window_z")[w], column(t, "rmse_window_z")[w]
+        mass = np.abs(column(t, "mission.scenario.mass_scale")[w] - 1.0)
+        rows.setdefault(f"{LAW[weakest]}: median window mean z error; r(window z RMSE, mass mismatch)", []).append(
+            f"{np.median(np.abs(mz)):.2f} m; r = {np.corrcoef(z, mass)[0, 1]:.2f}")
+    lines += [f"| {k} | " + " | ".join(v) + " |" for k, v in rows.items()]
+    return "\n".join(lines) + "\n"
+
+
+def robustness_losses(tables: Mapping[str, pa.Table], factors: Sequence[str]) -> str:
+    """docs/campaigns.md "Robustness": per seed, where a law loses although it wins overall (the
+    strata of the sampled ``factors`` whose win-rate interval lies on the other side of 50 %;
+    :func:`fxt_offboard.campaign.paired.losses`, as the campaign summary prints them)."""
+    from fxt_offboard.campaign.paired import losses, paired
+
+    lines = []
+    for label, t in tables.items():
+        found = losses(paired(t, factors))
+        lines += [f"- {label}: " + ("none" if not found else found[0])] + [f"  - {x}" for x in found[1:]]
     return "\n".join(lines) + "\n"
