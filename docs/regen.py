@@ -244,6 +244,21 @@ def _airmode() -> str:
     return "\n".join(lines) + "\n"
 
 
+def _evidence():  # -> the module docs/design_evidence.py
+    """docs/design.md's measured evidence (the paper mission with one key changed, the observers on
+    their own), from its module beside this script."""
+    import importlib.util
+
+    name = "docs_design_evidence"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, DOCS / "design_evidence.py")
+        assert spec is not None and spec.loader is not None
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod  # (dataclasses look their module up)
+        spec.loader.exec_module(mod)
+    return sys.modules[name]
+
+
 def _tuning_gains() -> str:
     """docs/tuning.md: every tunable gain (fxt_offboard/control/tunable.toml) of each law, profile R's
     value beside the shipped tuned profile's."""
@@ -318,6 +333,8 @@ BLOCKS: Mapping[str, Block] = {
     "paper_steps.recommended": Block(lambda: _paper_steps("recommended")),
     "results.window_rmse": Block(_results_window),
     "design.airmode": Block(_airmode),
+    "design.evidence": Block(lambda: _evidence().evidence()),
+    "design.observers": Block(lambda: _evidence().observer_evidence()),
     "tuning.objective": _tuning_block(_tuning_objective),
     "tuning.vs_recommended": _tuning_block(lambda rows: tv.vs_recommended_table(rows, EVAL_CAMPAIGNS)),
     "tuning.ranking": _tuning_block(lambda rows: tv.ranking_table(rows, EVAL_CAMPAIGNS)),

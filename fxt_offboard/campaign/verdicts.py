@@ -17,7 +17,8 @@ import pyarrow as pa
 from fxt_offboard.campaign.rows import column, flown_mask, window_pos_rmse
 
 __all__ = ["settling_worst", "settling_summary", "frequency", "bounded_time", "robustness_table", "robustness_paired",
-           "robustness_by_frequency", "robustness_lost", "robustness_factors", "robustness_losses", "FORCE_BANDS", "LAG_BANDS", "BOUND_C_S", "LAW"]
+           "robustness_by_frequency", "robustness_lost", "robustness_factors", "robustness_losses", "FORCE_BANDS",
+           "LAG_BANDS", "MASS_TOLS", "BOUND_C_S", "LAW"]
 
 #: the constant the bounded-settling law is held to: settling <= 1.5 t_min + BOUND_C_S on every
 #: run of the bounded-time campaign (docs/design.md §4.2)
@@ -285,7 +286,7 @@ def robustness_factors(tables: Mapping[str, pa.Table], ref: str = "afxtdobc", we
         ctrl, scen, ok, pos = _col(t, "controller"), _col(t, "scenario"), flown_mask(t), window_pos_rmse(t)
         by = {(str(c), int(s)): p for c, s, p, k in zip(ctrl, scen, pos, ok) if k}
         draws = sorted({s for _, s in by if all((c, s) in by for c in LAW)})
-        best = [min(LAW, key=lambda c, s=s: by[(c, s)]) for s in draws]
+        best = [min((float(by[(c, s)]), c) for c in LAW)[1] for s in draws]
         rows.setdefault("lowest error of the four (draws all four flew)", []).append(
             ", ".join(f"{LAW[c]} {best.count(c)}" for c in LAW)
             + f" of {len(draws)} ({LAW[ref]} {100 * best.count(ref) / max(len(draws), 1):.0f} %)")

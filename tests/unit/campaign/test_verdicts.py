@@ -80,7 +80,8 @@ def test_the_lowest_of_four_counts_only_draws_all_four_flew_and_lag_bands_split_
     rows = {ln.split("|")[1].strip(): ln.split("|")[2].strip() for ln in robustness_factors({"s": t}).splitlines()[2:]}
     # Then draw 2 is not counted, AFxTDOBC has 1 of 2 (50 %), and it beats BC in the 0.5-10 ms band
     # (draw 0) but not in 10-20 ms (draw 1); the 20-30 ms band has no draw all four flew
-    assert rows["lowest error of the four (draws all four flew)"] == "AFxTDOBC 1, ESOBC 0, FTBC 0, BC 1 of 2 (AFxTDOBC 50 %)"
+    assert rows["lowest error of the four (draws all four flew)"] == (
+        "AFxTDOBC 1, ESOBC 0, FTBC 0, BC 1 of 2 (AFxTDOBC 50 %)")
     assert rows["AFxTDOBC below BC, motor lag 0.5-10 / 10-20 / 20-30 ms"] == "100 / 0 / - % of the draws"
     # and BC's z error (0.4, 0.05, 0.4) correlates with the mass mismatch (0.1, 0, 0.2)
     assert rows["BC: median window mean z error; r(window z RMSE, mass mismatch)"] == "0.40 m; r = 0.87"

@@ -9,6 +9,8 @@ import math
 import numpy as np
 import pytest
 
+from fxt_offboard.analysis.isolated import isolated_afxtdo as _isolated_run
+from fxt_offboard.analysis.isolated import last_exit as _last_exit
 from fxt_offboard.control.observers import Afxtdo, Eso, afxtdo_gains, eso_betas, settling_bound
 
 P, Q = 3, 5
@@ -58,27 +60,6 @@ def test_settling_bound_3_21():
 
 
 # ------------------------------------------------------------------------------------------ isolated observer
-def _isolated_run(gains, dist, T: float, dt: float = DT):
-    """Scalar AFxTDO on the plant s_dot = d(t) (model = 0), three identical channels. Returns t, d_hat, d, h_hat."""
-    ob = Afxtdo((gains,) * 3)
-    n = int(round(T / dt))
-    s = 0.0
-    ts, dh, dd, hh = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    for k in range(n):
-        t = k * dt
-        est = ob.estimate((s, s, s))
-        ob.update((s, s, s), (0.0, 0.0, 0.0), dt)
-        ts[k], dh[k], dd[k], hh[k] = t, est[0], dist(t), ob.h_hat[0]
-        assert est[0] == est[1] == est[2]
-        s += dt * (dist(t) + 4.0 * dist(t + dt / 2) + dist(t + dt)) / 6.0  # exact for piecewise smooth d
-    return ts, dh, dd, hh
-
-
-def _last_exit(t, err, band):
-    bad = np.abs(err) > band
-    return float(t[bad].max()) if bad.any() else 0.0
-
-
 def test_isolated_observer_converges_to_step_within_fixed_time_bound():
     # Given the scalar observer with Table 1 gains (model = 0) on s_dot = d, d = 2.14 m/s^2 from t = 0
     g = afxtdo_gains(1.5, 1.2, 10.0, P, Q)

@@ -164,3 +164,22 @@ def test_afxtdo_closed_loop_convergence_within_fixed_time_bound(constant_flights
     for ex in exits:
         assert 0.3 < ex < bound
         assert ex == pytest.approx(1.19, abs=0.2)
+
+
+@pytest.mark.parametrize("controller", ["afxtdobc", "bc"])
+def test_with_the_nominal_inertia_and_no_disturbance_the_lumped_disturbance_is_rounding(controller):
+    # Given the paper mission with J = J0 and both (4.1) disturbances off (deviation D9)
+    from fxt_offboard.analysis.batch import Run, fly_batch
+
+    keys = {"mission.scenario.inertia_scale": 1.0, "mission.scenario.disturbances[0].scale": 0.0,
+            "mission.scenario.disturbances[1].scale": 0.0}
+    run = Run(load_mission("paper_steps"), controller, load_profile("recommended")).varied(keys)
+    # When it is flown with its log
+    log = fly_batch([run], logs=True)[0].log
+    # Then the plant's derivative minus the controller's model is at rounding level throughout:
+    # the normalized rotational model of §6 is exact (the paper's own model at W = I)
+    assert np.nanmax(np.abs(log.d_true_rot)) < 1e-12
+    assert np.nanmax(np.abs(log.d_true_trans)) < 1e-12
+    # And it is not trivially zero: with J = 1.3 J0 the same flight has a lumped disturbance
+    log13 = fly_batch([run.varied({"mission.scenario.inertia_scale": 1.3})], logs=True)[0].log
+    assert np.nanmax(np.abs(log13.d_true_rot)) > 1e-3
