@@ -311,6 +311,14 @@ def _factors(name: str) -> list[str]:
     return varied_columns(campaign(name), stored(name), first_key_only=True)
 
 
+def _eval_factors() -> list[str]:
+    """The sampled factors of the held-out test campaigns (one key per grid axis)."""
+    from fxt_offboard.campaign.report import varied_columns
+
+    t = stored(EVALUATION)
+    return list(dict.fromkeys(f for n in EVAL_CAMPAIGNS for f in varied_columns(campaign(n), t, first_key_only=True)))
+
+
 def _campaign_block(name: str, render: Callable[[pa.Table], str]) -> Block:
     return Block(lambda: render(stored(name)), (name,))
 
@@ -338,6 +346,7 @@ BLOCKS: Mapping[str, Block] = {
     "tuning.objective": _tuning_block(_tuning_objective),
     "tuning.vs_recommended": _tuning_block(lambda rows: tv.vs_recommended_table(rows, EVAL_CAMPAIGNS)),
     "tuning.ranking": _tuning_block(lambda rows: tv.ranking_table(rows, EVAL_CAMPAIGNS)),
+    "tuning.losses": _tuning_block(lambda rows: tv.losses_list(rows, EVAL_CAMPAIGNS, _eval_factors())),
     "tuning.gains": Block(_tuning_gains),
     "campaigns.robustness": Block(lambda: cv.robustness_table(_seeds()), ("robustness", "robustness_777")),
     "campaigns.robustness_paired": Block(lambda: cv.robustness_paired(_seeds()), ("robustness", "robustness_777")),

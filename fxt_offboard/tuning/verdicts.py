@@ -18,7 +18,7 @@ from fxt_offboard.campaign.paired import paired
 from fxt_offboard.campaign.verdicts import LAW
 from fxt_offboard.tuning.objective import objective, run_cost, run_failed
 
-__all__ = ["objective_table", "vs_recommended_table", "ranking_table"]
+__all__ = ["objective_table", "vs_recommended_table", "ranking_table", "losses_list"]
 
 _PROFILE = {"recommended": "R"}
 
@@ -104,3 +104,21 @@ def ranking_table(rows: list[dict], campaigns: Sequence[str]) -> str:
                 for q in p["pairs"]]
         out.append("")
     return "\n".join(out)
+
+
+def losses_list(rows: list[dict], campaigns: Sequence[str], factors: Sequence[str]) -> str:
+    """docs/tuning.md: where each tuned profile loses to its law's profile R, or wins against it
+    where it loses overall: on each test campaign, every tertile of a sampled factor (``factors``:
+    the campaign's varied keys) whose win-rate interval lies on the other side of 50 %
+    (:func:`fxt_offboard.campaign.paired.losses`)."""
+    from fxt_offboard.campaign.paired import losses
+
+    out = []
+    for n in campaigns:
+        for c in LAW:
+            t = _eval_rows(rows, n, [(c, f"tuned-{c}"), (c, "recommended")])
+            present = [f for f in factors if f in t.column_names]
+            p = paired(t, present, score=_run_costs, score_name="run cost")
+            found = [x.replace(f"{c}/tuned-{c}", "tuned").replace(f"{c}/recommended", "R") for x in losses(p)]
+            out.append(f"- {n}, {LAW[c]}: " + ("; ".join(found) if found else "no stratum against the overall result"))
+    return "\n".join(out) + "\n"
