@@ -49,7 +49,7 @@ class Selection:
         c = self.chosen
         others = ", ".join(f"#{x.trial} {x.value:.4g}" + (f" ({x.failures} failed)" if x.failures else "")
                            for x in self.candidates if x is not c)
-        return (f"the best on campaign {self.campaign.name} ({_shown(self.campaign.source)}, sha256 {self.sha256}) "
+        return (f"the best on campaign {self.campaign.name} ({shown_path(self.campaign.source)}, sha256 {self.sha256}) "
                 f"of the top {len(self.candidates)} trials by training objective: #{c.trial}, {c.value:.6g} "
                 f"over {c.runs} runs, {c.failures} failed; the others {others or 'none'}")
 
@@ -58,12 +58,17 @@ class Selection:
                 "chosen": self.chosen.trial, "candidates": [vars(c) for c in self.candidates]}
 
 
-def _shown(path) -> str:
-    """A path under the working folder relative to it (as the training campaign's is given)."""
-    try:
-        return str(Path(path).resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(path)
+def shown_path(path) -> str:
+    """A campaign file as provenance names it: relative to the working folder when under it, a
+    bundled one by its place in the package (``fxt_offboard/missions/...``) wherever it is
+    installed, any other as given."""
+    p = Path(path).resolve()
+    package = Path(__file__).resolve().parents[1]
+    if p.is_relative_to(Path.cwd().resolve()):
+        return str(p.relative_to(Path.cwd().resolve()))
+    if p.is_relative_to(package):
+        return str(p.relative_to(package.parent))
+    return str(path)
 
 
 def top_trials(study: optuna.Study, top: int) -> list[optuna.trial.FrozenTrial]:

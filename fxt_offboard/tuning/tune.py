@@ -24,7 +24,7 @@ from fxt_offboard.control.gains import Profile, load_profile
 from fxt_offboard.tuning.objective import FAILURE_COST, SAT_WEIGHT, Objective, evaluate, run_cost
 from fxt_offboard.tuning.plots import export_plots
 from fxt_offboard.tuning.profile_file import package_versions, rounded, tuned_profile, write_profile
-from fxt_offboard.tuning.select import Selection, select_on, top_trials
+from fxt_offboard.tuning.select import Selection, select_on, shown_path, top_trials
 from fxt_offboard.tuning.study import TrialReport, TuneConfig, campaign_sha256, open_study, run_study, trial_value
 
 __all__ = ["tune", "TuneOutcome", "TRIALS"]
@@ -83,7 +83,7 @@ def _provenance(cfg: TuneConfig, command: str, best: optuna.trial.FrozenTrial, o
     return {"command": command or "(library call)", "versions": package_versions(), "seed": cfg.seed,
             "sampler": cfg.sampler, "study": f"{cfg.study_name} in {cfg.storage}",
             "trials": f"{finished} finished, written #{best.number} (objective {best.value:.6g})", **chosen,
-            "training_campaign": f"{cfg.campaign.name} ({cfg.campaign.source})",
+            "training_campaign": f"{cfg.campaign.name} ({shown_path(cfg.campaign.source)})",
             "training_campaign_sha256": campaign_sha256(cfg.campaign),
             "base_profile": cfg.base_profile,
             "objective": f"{obj.value:.6g} (written gains, 4 significant digits: "
