@@ -16,7 +16,8 @@ CAMPAIGN.json naming the campaign file's digest it was flown from).
                                          rewrite every block
 
 --check also redraws the campaign figures of docs/campaigns/ from the stored rows and compares
-them byte for byte. tests/unit/test_docs_numbers.py runs the check, and flies a sample of every
+them byte for byte, and holds the numbers quoted in the prose around the tables to them
+(docs/prose_numbers.py). tests/unit/test_docs_numbers.py runs the check, and flies a sample of every
 stored dataset's runs again to hold the stored rows to what the code flies today: a change of the
 code that moves a number in docs fails the suite until this script has been run.
 """
@@ -244,19 +245,28 @@ def _airmode() -> str:
     return "\n".join(lines) + "\n"
 
 
-def _evidence():  # -> the module docs/design_evidence.py
-    """docs/design.md's measured evidence (the paper mission with one key changed, the observers on
-    their own), from its module beside this script."""
+def _sibling(stem: str):  # -> a module beside this script
+    """A module of docs/ (``design_evidence``: docs/design.md's measured evidence; ``prose_numbers``:
+    the check of the numbers quoted around the tables), loaded from its file."""
     import importlib.util
 
-    name = "docs_design_evidence"
+    name = f"docs_{stem}"
     if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, DOCS / "design_evidence.py")
+        spec = importlib.util.spec_from_file_location(name, DOCS / f"{stem}.py")
         assert spec is not None and spec.loader is not None
         mod = importlib.util.module_from_spec(spec)
         sys.modules[name] = mod  # (dataclasses look their module up)
         spec.loader.exec_module(mod)
     return sys.modules[name]
+
+
+def _evidence():  # -> the module docs/design_evidence.py
+    return _sibling("design_evidence")
+
+
+def unquoted_numbers() -> list[str]:
+    """Numbers of the checked prose that quote no generated table (docs/prose_numbers.py)."""
+    return [f"{line}: quoted in the prose, in no generated table" for line in _sibling("prose_numbers").unquoted(DOCS)]
 
 
 def _tuning_gains() -> str:
@@ -487,6 +497,7 @@ def main(argv: list[str] | None = None) -> int:
     problems = list(stale.values()) + (stale_figures() if args.check else [])
     changed = regenerate(write=not args.check, skip=set(stale))
     if args.check:
+        problems += unquoted_numbers()
         for line in problems + [f"{c}: stale (python docs/regen.py)" for c in changed]:
             print(line)
         return 1 if problems or changed else 0

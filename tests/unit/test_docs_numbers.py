@@ -49,6 +49,21 @@ def test_the_bounded_time_verdict_of_the_docs_holds_on_the_stored_rows():
                for r in rows)
 
 
+def test_a_number_quoted_in_the_prose_that_no_table_holds_is_named(tmp_path):
+    # Given today's pages, whose checked prose quotes only generated numbers or listed constants
+    assert regen.unquoted_numbers() == []
+    check = regen._sibling("prose_numbers")
+    for page in (REPO / "docs").glob("*.md"):
+        shutil.copyfile(page, tmp_path / page.name)
+    # When a sentence of the robustness verdict quotes a figure that is in no table
+    page = tmp_path / "campaigns.md"
+    text = page.read_text()
+    verdict = text.index("**Verdict on (b).**")
+    page.write_text(text[:verdict] + "AFxTDOBC's median is 0.0731 m. " + text[verdict:])
+    # Then the check names the page and the number, and only it
+    assert check.unquoted(tmp_path) == ["campaigns.md: 0.0731"]
+
+
 def test_a_number_edited_by_hand_in_a_block_is_found_and_rewritten(tmp_path):
     # Given a page whose bounded-time table has one number changed by hand
     page = tmp_path / "campaigns.md"
