@@ -37,9 +37,12 @@ def export_plots(study: optuna.Study, out: Path) -> list[Path]:
         log.warning("fewer than two complete trials: no parameter importances")
     written = []
     for name, plot in figures:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", UserWarning)
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)  # (checked first)
             ax = plot(study)
+        for w in caught:  # (Optuna's own remarks, e.g. that every importance is equal: one log line each)
+            log.warning("%s: %s", name, str(w.message).splitlines()[0])
         if name == "history.png" and complete and all((t.value or 0.0) > 0.0 for t in complete):
             ax.set_yscale("log")  # failed runs cost far more than flown ones (a log needs values > 0)
         fig = cast("Figure", ax.figure)  # (optuna draws on a figure of its own: never a subfigure)

@@ -20,9 +20,10 @@ def test_the_history_is_drawn_without_a_warning_whatever_the_values(tmp_path, va
     for v in values:
         study.add_trial(optuna.trial.create_trial(params={"x": v}, distributions={
             "x": optuna.distributions.FloatDistribution(0.0, 1.0)}, value=v))
-    # When its figures are written, Then matplotlib has nothing to warn about the axes
+    # When its figures are written, Then no Python warning reaches the user (Optuna's remarks
+    # become log lines) and matplotlib has nothing to warn about the axes
     with warnings.catch_warnings():
-        warnings.filterwarnings("error", message="Data has no positive values")
+        warnings.simplefilter("error")
         written = export_plots(study, tmp_path)
     # and both figures are there
     assert sorted(p.name for p in written) == ["history.png", "importances.png"]
