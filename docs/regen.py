@@ -269,6 +269,33 @@ def unquoted_numbers() -> list[str]:
     return [f"{line}: quoted in the prose, in no generated table" for line in _sibling("prose_numbers").unquoted(DOCS)]
 
 
+def _tuning_paper() -> str:
+    """docs/tuning.md: each law's profile R and tuned profile on the paper mission as shipped and
+    with the (4.1) force off: the run cost of the tuning objective, the yaw window RMSE and the
+    share of rotor samples at a limit."""
+    from fxt_offboard.analysis.batch import Run, fly_batch
+    from fxt_offboard.control.gains import load_profile
+    from fxt_offboard.mission import load_mission
+    from fxt_offboard.tuning.objective import run_cost
+
+    base = load_mission("paper_steps")
+    cases = (("as shipped", {}), ("force off", {"mission.scenario.disturbances[1].scale": 0.0}))
+    runs = [Run(base, c, load_profile(p), profile_name=p).varied(keys, case=label)
+            for c in _LAW for p in ("recommended", f"tuned-{c}") for label, keys in cases]
+    cells: dict[tuple[str, str], list[str]] = {}
+    for r in fly_batch(runs):
+        m = r.metrics
+        row = {"outcome": r.outcome.kind, "effort_saturation_frac": m["effort"]["saturation_frac"],
+               **{f"rmse_window_{a}": m["rmse_window"][a] for a in ("x", "y", "z", "yaw")}}
+        cells.setdefault((r.run.controller, r.run.profile_name or ""), []).append(
+            f"{run_cost(row):.4f} / {m['rmse_window']['yaw']:.4f} / {100 * m['effort']['saturation_frac']:.1f} %")
+    lines = ["| law | profile | as shipped: cost / yaw window RMSE [rad] / rotors at a limit | force off: the same |",
+             "|---|---|---|---|"]
+    for (c, p), v in cells.items():
+        lines.append(f"| {_LAW[c]} | {'R' if p == 'recommended' else 'tuned'} | {v[0]} | {v[1]} |")
+    return "\n".join(lines) + "\n"
+
+
 def _tuning_gains() -> str:
     """docs/tuning.md: every tunable gain (fxt_offboard/control/tunable.toml) of each law, profile R's
     value beside the shipped tuned profile's."""
@@ -357,6 +384,8 @@ BLOCKS: Mapping[str, Block] = {
     "tuning.vs_recommended": _tuning_block(lambda rows: tv.vs_recommended_table(rows, EVAL_CAMPAIGNS)),
     "tuning.ranking": _tuning_block(lambda rows: tv.ranking_table(rows, EVAL_CAMPAIGNS)),
     "tuning.losses": _tuning_block(lambda rows: tv.losses_list(rows, EVAL_CAMPAIGNS, _eval_factors())),
+    "tuning.tail": _tuning_block(lambda rows: tv.tail_table(rows, EVAL_CAMPAIGNS[0])),
+    "tuning.paper": Block(lambda: _tuning_paper()),
     "tuning.gains": Block(_tuning_gains),
     "campaigns.robustness": Block(lambda: cv.robustness_table(_seeds()), ("robustness", "robustness_777")),
     "campaigns.robustness_paired": Block(lambda: cv.robustness_paired(_seeds()), ("robustness", "robustness_777")),

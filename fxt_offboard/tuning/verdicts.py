@@ -18,7 +18,7 @@ from fxt_offboard.campaign.paired import paired
 from fxt_offboard.campaign.verdicts import LAW
 from fxt_offboard.tuning.objective import objective, run_cost, run_failed
 
-__all__ = ["objective_table", "vs_recommended_table", "ranking_table", "losses_list"]
+__all__ = ["objective_table", "vs_recommended_table", "ranking_table", "losses_list", "tail_table"]
 
 _PROFILE = {"recommended": "R"}
 
@@ -95,13 +95,18 @@ def vs_recommended_table(rows: list[dict], campaigns: Sequence[str]) -> str:
 def ranking_table(rows: list[dict], campaigns: Sequence[str]) -> str:
     """docs/tuning.md: the tuned profiles against each other on each test campaign: the ranking (a
     ``<`` only where both intervals agree) and every pair's win rate and paired cost difference."""
+    def named(label: str) -> str:  # "afxtdobc/tuned-afxtdobc" -> "tuned AFxTDOBC"
+        for c, law in LAW.items():
+            label = label.replace(f"{c}/tuned-{c}", f"tuned {law}")
+        return label
+
     out = []
     for n in campaigns:
         p = _paired_cost(_eval_rows(rows, n, [(c, f"tuned-{c}") for c in LAW]))
-        out += [f"On {n}: {p['ranking']}", "", "| first | second | first wins | cost first - second |",
+        out += [f"On {n}: {named(p['ranking'])}", "", "| first | second | first wins | cost first - second |",
                 "|---|---|---|---|"]
-        out += [f"| {q['a']} | {q['b']} | {_pct(q['win_rate'], q['win_ci'])} | {_diff(q['mean_diff'], q['diff_ci'])} |"
-                for q in p["pairs"]]
+        out += [f"| {named(q['a'])} | {named(q['b'])} | {_pct(q['win_rate'], q['win_ci'])} "
+                f"| {_diff(q['mean_diff'], q['diff_ci'])} |" for q in p["pairs"]]
         out.append("")
     return "\n".join(out)
 
@@ -122,3 +127,25 @@ def losses_list(rows: list[dict], campaigns: Sequence[str], factors: Sequence[st
             found = [x.replace(f"{c}/tuned-{c}", "tuned").replace(f"{c}/recommended", "R") for x in losses(p)]
             out.append(f"- {n}, {LAW[c]}: " + ("; ".join(found) if found else "no stratum against the overall result"))
     return "\n".join(out) + "\n"
+
+
+def tail_table(rows: list[dict], campaign_name: str) -> str:
+    """docs/tuning.md: where the worst tenth of each profile's runs lies on ``campaign_name`` (the
+    runs the cvar10 objective scores): how many of them have the force in each band of
+    :data:`fxt_offboard.campaign.verdicts.FORCE_BANDS`, and their median force amplitude (× the
+    (4.1) force)."""
+    from fxt_offboard.campaign.verdicts import FORCE_BANDS
+
+    heads = " / ".join(f"{lo:g}-{hi:g}" for lo, hi in FORCE_BANDS)
+    lines = [f"| law | profile | worst tenth on {campaign_name}: force {heads} Hz | its median force amplitude |",
+             "|---|---|---|---|"]
+    for c in LAW:
+        for prof in ("recommended", f"tuned-{c}"):
+            t = _eval_rows(rows, campaign_name, [(c, prof)]).to_pylist()
+            worst = sorted(t, key=lambda r: -(math.inf if run_failed(r) else run_cost(r)))[:max(1, math.ceil(len(t) / 10))]
+            f = [2.0 * r[_FREQ] for r in worst]
+            counts = [sum(1 for x in f if lo <= x < hi or (hi == FORCE_BANDS[-1][1] and x == hi)) for lo, hi in FORCE_BANDS]
+            amp = float(np.median([r["mission.scenario.disturbances[1].scale"] for r in worst]))
+            lines.append(f"| {LAW[c]} | {_PROFILE.get(prof, 'tuned')} | {' / '.join(map(str, counts))} of {len(worst)} "
+                         f"| {amp:.2f} |")
+    return "\n".join(lines) + "\n"
