@@ -132,8 +132,8 @@ def losses_list(rows: list[dict], campaigns: Sequence[str], factors: Sequence[st
 def tail_table(rows: list[dict], campaign_name: str) -> str:
     """docs/tuning.md: where the worst tenth of each profile's runs lies on ``campaign_name`` (the
     runs the cvar10 objective scores): how many of them have the force in each band of
-    :data:`fxt_offboard.campaign.verdicts.FORCE_BANDS`, and their median force amplitude (× the
-    (4.1) force)."""
+    :data:`fxt_offboard.campaign.verdicts.FORCE_BANDS`, and their median force amplitude (times the
+    (4.1) force's)."""
     from fxt_offboard.campaign.verdicts import FORCE_BANDS
 
     heads = " / ".join(f"{lo:g}-{hi:g}" for lo, hi in FORCE_BANDS)
@@ -142,9 +142,11 @@ def tail_table(rows: list[dict], campaign_name: str) -> str:
     for c in LAW:
         for prof in ("recommended", f"tuned-{c}"):
             t = _eval_rows(rows, campaign_name, [(c, prof)]).to_pylist()
-            worst = sorted(t, key=lambda r: -(math.inf if run_failed(r) else run_cost(r)))[:max(1, math.ceil(len(t) / 10))]
+            n_tail = max(1, math.ceil(len(t) / 10))
+            worst = sorted(t, key=lambda r: -(math.inf if run_failed(r) else run_cost(r)))[:n_tail]
             f = [2.0 * r[_FREQ] for r in worst]
-            counts = [sum(1 for x in f if lo <= x < hi or (hi == FORCE_BANDS[-1][1] and x == hi)) for lo, hi in FORCE_BANDS]
+            last = FORCE_BANDS[-1][1]
+            counts = [sum(1 for x in f if lo <= x < hi or (hi == last and x == hi)) for lo, hi in FORCE_BANDS]
             amp = float(np.median([r["mission.scenario.disturbances[1].scale"] for r in worst]))
             lines.append(f"| {LAW[c]} | {_PROFILE.get(prof, 'tuned')} | {' / '.join(map(str, counts))} of {len(worst)} "
                          f"| {amp:.2f} |")

@@ -97,7 +97,8 @@ def test_a_sample_of_a_stored_dataset_flown_again_gives_its_stored_rows(name):
     # first run of each outcome but flown)
     cells: dict = {}
     for i, r in enumerate(rows):
-        key = (r.get("campaign"), r["controller"], r["profile"], r.get("mission.scenario.disturbances[1].scale"))
+        force = r.get("mission.scenario.disturbances[1].scale")  # (the case: off, or on at any sampled scale)
+        key = (r.get("campaign"), r["controller"], r["profile"], None if force is None else force > 0)
         cells.setdefault(key, []).append(i)
     picks = {i for idx in cells.values() for i in (idx[0], idx[-1])}
     for kind in sorted({r["outcome"] for r in rows} - {"flown"}):

@@ -5,7 +5,7 @@ where a tuned profile loses are named."""
 
 from __future__ import annotations
 
-from fxt_offboard.tuning.verdicts import losses_list, objective_table, ranking_table, vs_recommended_table
+from fxt_offboard.tuning.verdicts import losses_list, objective_table, ranking_table, tail_table, vs_recommended_table
 
 LAWS = ("afxtdobc", "esobc", "ftbc", "bc")
 FREQ = "mission.scenario.disturbances[1].freq_scale"
@@ -13,6 +13,7 @@ FREQ = "mission.scenario.disturbances[1].freq_scale"
 
 def _row(campaign: str, c: str, profile: str, s: int, rmse: float, freq: float, lost: bool = False) -> dict:
     return {"campaign": campaign, "controller": c, "profile": profile, "scenario": s, FREQ: freq,
+            "mission.scenario.disturbances[1].scale": 1.0 + s / 100,
             "outcome": "lost_control" if lost else "flown", "error": None, "effort_saturation_frac": 0.0,
             **{f"rmse_window_{a}": (None if lost else rmse) for a in ("x", "y", "z", "yaw")}}
 
@@ -66,3 +67,13 @@ def test_the_ranking_and_the_loss_strata_name_only_what_the_intervals_support():
     afx = next(ln for ln in lost if ln.startswith("- test, AFxTDOBC: "))
     # the tuned AFxTDOBC wins overall (20 of 30) and loses every scenario of the top tertile to R
     assert "tuned loses to R where " + FREQ in afx and "R wins 100 % of 10" in afx
+
+
+def test_the_tail_table_says_where_the_worst_tenth_of_each_profile_lies():
+    lines = tail_table(_rows(), "test").splitlines()
+    row = {ln.split("|")[1].strip() + "/" + ln.split("|")[2].strip(): [c.strip() for c in ln.split("|")[3:-1]]
+           for ln in lines[2:]}
+    # tuned BC: its three worst runs (a tenth of 30) are in the top band (equal costs: the first three, 1.20-1.22)
+    assert row["BC/tuned"] == ["0 / 0 / 3 of 3", "1.21"]
+    # tuned ESOBC's lost run (scenario 0, the lowest frequency) is among its worst
+    assert row["ESOBC/tuned"][0] == "1 / 0 / 2 of 3"
