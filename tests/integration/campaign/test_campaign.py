@@ -194,6 +194,8 @@ def test_ctrl_c_mid_campaign_is_one_line_naming_resume_and_the_resume_completes_
     assert r.returncode == 0 and f"{kept} kept" in r.stdout and len(_rows(out)) == 12, r.stderr
 
 
+# (the killed worker's semaphores: Python's resource tracker says it relaunches, which is the point)
+@pytest.mark.filterwarnings("ignore:resource_tracker. process died unexpectedly:UserWarning")
 def test_a_worker_killed_mid_campaign_does_not_lose_the_campaign(tmp_path):
     camp = load_campaign(_write(tmp_path, SMALL.replace("batch_size = 4", "batch_size = 1").replace(
         "samples = 3", "samples = 6")))
