@@ -276,8 +276,11 @@ class Navigator:
             return self._land(), None
         dist = math.hypot(v.pos[0] - target[0], v.pos[1] - target[1])
         yaw = self.hold_yaw
-        if not math.isnan(it.param4) and it.command == NavCmd.WAYPOINT:
-            yaw = math.radians(90.0 - it.param4)  # item yaw is NED degrees
+        # item yaw is NED degrees; PX4 stores wrap_2pi(radians(param4)) (mavlink_mission.cpp,
+        # parse_mavlink_mission_item), and matrix::wrap of a value that is not finite is NaN: no
+        # heading setpoint, as for a NaN param4
+        if math.isfinite(it.param4) and it.command == NavCmd.WAYPOINT:
+            yaw = math.radians(90.0 - it.param4)
         elif dist > 2.0:
             yaw = math.atan2(target[1] - v.pos[1], target[0] - v.pos[0])  # PX4 MPC_YAW_MODE 0: towards the waypoint
         self.hold_yaw = yaw

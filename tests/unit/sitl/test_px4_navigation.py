@@ -151,6 +151,24 @@ def test_auto_mission_from_the_ground_flies_waypoints_and_returns_home():
     assert any(h.custom_mode == (4 << 16 | 5 << 24) for h in of_type(msgs, "HEARTBEAT"))  # AUTO.RTL shown
 
 
+@pytest.mark.parametrize("yaw_deg", [math.inf, -math.inf, 90.0])
+def test_a_waypoint_yaw_that_is_not_finite_leaves_the_heading_free_as_px4_does(yaw_deg):
+    # Given an airborne vehicle and a mission of one waypoint 15 m north whose yaw (param4) is
+    # +-inf (PX4 wraps it to NaN: no heading setpoint) or 90 deg (east, NED degrees)
+    b = airborne()
+    upload(b, [dict(wp(0, 15, 0, 5, hold=1.0), param4=yaw_deg)])
+    # When the mission is flown
+    assert b.set_mode(Main.AUTO, AutoSub.MISSION) == M.MAV_RESULT_ACCEPTED
+    msgs = b.tick(round(15.0 / b.dt))
+    # Then the SITL keeps flying (no crash), reaches the waypoint, and heads north toward it when the
+    # yaw is free, east when it is given
+    assert [m.seq for m in of_type(msgs, "MISSION_ITEM_REACHED")] == [0]
+    north, east = ne(b)
+    assert abs(north - 15.0) < 1.0 and abs(east) < 1.0
+    (att,) = of_type(msgs, "ATTITUDE")[-1:]
+    assert abs(math.degrees(att.yaw) - (90.0 if math.isfinite(yaw_deg) else 0.0)) < 5.0
+
+
 def test_mission_denied_without_a_mission_and_set_current_moves_the_pointer():
     b = Bench(mission=PX4)
     assert b.set_mode(Main.AUTO, AutoSub.MISSION) == M.MAV_RESULT_FAILED
