@@ -107,6 +107,9 @@ class FlyOptions:
     state_hold_s: float = 0.1  # s wall, real time: a state this old is not acted on (the last setpoint is held)
     state_timeout_s: float = 1.0  # s wall, real time: a state this old ends the flight (FlightError)
     on_loss: str = "hold"  # once the mission's loss rules fire: "hold", "terminate" or "continue" (ON_LOSS)
+    # real time: an autopilot whose clock is further past its boot than this at the first state (a PX4
+    # booted minutes earlier) has the mission start there, not at its boot [s]
+    epoch_slack_s: float = 10.0
 
     def __post_init__(self) -> None:
         if self.output not in ("motors", "rates"):
@@ -182,7 +185,16 @@ class OffboardFlight:
             c.set_param("SIM_GT_ENABLE", 1, M.MAV_PARAM_TYPE_INT32)
         if self._rates_comp:
             self.predictor = self._rate_loop_predictor()
-        self._write_meta()
+
+    def _mission_epoch(self, t_us: int) -> int:
+        """The autopilot time [us] of mission time 0: its boot, as for a SITL flown with the
+        offboard (its scenario runs on that clock), unless in real time its clock at the first
+        state is already ``epoch_slack_s`` past it: then that state, so the whole mission is flown."""
+        if self.opt.lockstep or t_us * 1e-6 <= self.opt.epoch_slack_s:
+            return 0
+        log.warning("the autopilot's clock is at %.1f s since its boot: the mission starts now (a scenario "
+                    "the autopilot simulates runs on its own clock)", t_us * 1e-6)
+        return t_us
 
     def _rate_loop_predictor(self) -> DelayPredictor:
         """The rates output's predictor: the autopilot's rate-loop gains read from it (PX4's defaults
@@ -204,13 +216,13 @@ class OffboardFlight:
 
     def _write_meta(self) -> None:
         af = self.mission.airframe
-        # mission time is the autopilot's time since boot (the references are flown against it)
+        # mission time is the autopilot's time since _epoch_us (the references are flown against it)
         pairs = flight_meta_pairs(
             controller=self.ctrl.name, profile=self.profile_name, mission=self.mission.name,
             control_dt=self.mission.control_dt, plant_dt=self.mission.plant_dt, mass=af.mass,
             hover_omega=af.hover_omega, omega_min=af.omega_min, omega_max=af.omega_max,
             t_ob_bound=self.ctrl.t_ob_bound, output=self.opt.output, onsets=disturbance_onsets(self.mission),
-            t0_us=0)
+            t0_us=self._epoch_us)
         enc = self.client.enc
         for line in meta_texts(pairs):
             self.client.log_only(enc.statustext_encode(M.MAV_SEVERITY_INFO, line.encode()))
@@ -305,7 +317,11 @@ class OffboardFlight:
     def tick(self, odo) -> None:
         """Control one tick from an ODOMETRY message (its time_usec is the tick's time)."""
         t_us = int(odo.time_usec)
-        t = t_us * 1e-6
+        if self._epoch_us is None:  # the first state: mission time 0 is decided, the record's header written
+            self._epoch_us = self._mission_epoch(t_us)
+            self._write_meta()
+        t = (t_us - self._epoch_us) * 1e-6
+        self._t_last = t
         state = state_from_odometry(odo)
         if self.client.rotor_speeds is not None:
             # the newest measured speeds (the autopilot sends them after the tick's state: one tick
@@ -370,7 +386,8 @@ class OffboardFlight:
                              self.periods, c.bad_frames, c.unsigned_rejected, taken_over,
                              self.guard.stale_holds, self.guard.skipped_ticks, lost=self.lost)
 
-    _t_last = 0.0
+    _t_last = 0.0  # mission time of the last tick [s]
+    _epoch_us: int | None = None  # autopilot time of mission time 0 [us], set at the first state
 
     def _run_lockstep(self) -> None:
         c = self.client
@@ -383,7 +400,6 @@ class OffboardFlight:
             odo = c.odometry
             if odo is not None and odo.time_usec != last_us:
                 last_us = odo.time_usec
-                self._t_last = odo.time_usec * 1e-6
                 self.tick(odo)
                 t_wait = c.clock.now()
                 continue
@@ -434,7 +450,6 @@ class OffboardFlight:
             odo = c.odometry
             if odo is None or self._stale(now):
                 continue
-            self._t_last = odo.time_usec * 1e-6
             self.tick(odo)
 
     def _stale(self, now: float) -> bool:
