@@ -177,11 +177,14 @@ class SetpointIntake:
 
     def _position_setpoint(self, msg, now: float, pos_ned, vel_ned, acc_ned, kind: str | None) -> None:
         mask = msg.type_mask
-        if mask & M.POSITION_TARGET_TYPEMASK_FORCE_SET:
-            return self._reject(now, "force setpoints are not supported (type_mask FORCE_SET)")
         pos = [math.nan if mask & b else c for b, c in zip(_POS_BITS, pos_ned)]
         vel = [math.nan if mask & b else c for b, c in zip(_VEL_BITS, vel_ned)]
         acc = [math.nan if mask & b else c for b, c in zip(_ACC_BITS, acc_ned)]
+        # PX4 refuses FORCE_SET only with an acceleration in use (mavlink_receiver.cpp,
+        # handle_message_set_position_target_local_ned: "force not supported"); companions that set
+        # the bit with the acceleration ignored (type_mask 0x0FF8 and the like) fly
+        if mask & M.POSITION_TARGET_TYPEMASK_FORCE_SET and not all(math.isnan(c) for c in acc):
+            return self._reject(now, "force setpoints are not supported (type_mask FORCE_SET with an acceleration)")
         why = _invalid_setpoint(pos, vel, acc)
         if why:
             return self._reject(now, why)

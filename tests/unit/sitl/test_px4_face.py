@@ -137,10 +137,26 @@ def test_global_int_target_in_relative_altitude_is_flown():
     assert ned(b) == pytest.approx((4.0, -3.0, -6.0), abs=0.1)
 
 
+def test_a_companion_that_sets_force_with_the_acceleration_ignored_is_flown_as_on_px4():
+    # Given a PX4-style companion's position target, type_mask 0x0FF8: velocity, acceleration, yaw and
+    # yaw rate ignored, FORCE_SET set (PX4 refuses the bit only with an acceleration in use)
+    b = Bench(mission=PX4)
+
+    def target():
+        _local_ned(b, M.MAV_FRAME_LOCAL_NED, 0x0FF8, pos=(2.0, 1.0, -3.0))
+    target()
+    # When OFFBOARD is asked for and the vehicle armed while the targets stream for 10 s
+    assert b.set_mode(Main.OFFBOARD) == M.MAV_RESULT_ACCEPTED and b.arm() == M.MAV_RESULT_ACCEPTED
+    b.tick(round(10.0 / b.dt), feed=target)
+    # Then it flew there
+    assert ned(b) == pytest.approx((2.0, 1.0, -3.0), abs=0.15)
+
+
 @pytest.mark.parametrize(("frame", "mask", "why"), [
     (M.MAV_FRAME_LOCAL_NED, 0b110111111001, "x and y"),  # y and z without x
     (M.MAV_FRAME_LOCAL_NED, 0b110111111111, "no position, velocity or acceleration"),
-    (M.MAV_FRAME_LOCAL_NED, POS_ONLY | M.POSITION_TARGET_TYPEMASK_FORCE_SET, "force"),
+    # (FORCE_SET with the acceleration in use: PX4's "force not supported")
+    (M.MAV_FRAME_LOCAL_NED, 0b101000111000 | M.POSITION_TARGET_TYPEMASK_FORCE_SET, "force"),
     (M.MAV_FRAME_GLOBAL_INT, POS_ONLY, "frame"),
     (M.MAV_FRAME_LOCAL_ENU, POS_ONLY, "frame"),
 ])
