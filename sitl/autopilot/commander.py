@@ -45,8 +45,8 @@ class Commander:
         self.say = say
         self.heartbeat = heartbeat
         self.offboard_setpoint = offboard_setpoint
-        self.nav = Navigator(vehicle, params, say, reached)
         self.land_detector = LandDetector(params)
+        self.nav = Navigator(vehicle, params, say, reached, landed=lambda: self.land_detector.landed)
         self.fd = FailureDetector(params)
         self.reset()
 

@@ -41,11 +41,12 @@ class Navigator:
     ``reached(seq)`` reports a reached mission item (MISSION_ITEM_REACHED)."""
 
     def __init__(self, vehicle: Vehicle, params, say: Callable[[int, str], None],
-                 reached: Callable[[int], None] = lambda seq: None):
+                 reached: Callable[[int], None] = lambda seq: None, landed: Callable[[], bool] = lambda: False):
         self.vehicle = vehicle
         self.params = params
         self.say = say
         self.reached = reached
+        self.landed = landed  # the land detector's verdict (a LAND item is reached when it says landed)
         self.mission: list[Item] = []
         self.current = 0
         self.reset()
@@ -273,6 +274,10 @@ class Navigator:
                 return PositionCommand((target[0], target[1], v.pos[2]), None, self.hold_yaw,
                                        speed_xy=self.cruise_speed()), None
             self._land_xy = (target[0], target[1]) if it.has_xy else (v.pos[0], v.pos[1])
+            if self.landed():
+                # PX4's MissionBlock::is_mission_item_reached_or_completed: NAV_CMD_LAND is reached
+                # once the land detector says landed; the last one finishes the mission
+                self._reach(now, it)
             return self._land(), None
         dist = math.hypot(v.pos[0] - target[0], v.pos[1] - target[1])
         yaw = self.hold_yaw

@@ -169,6 +169,23 @@ def test_a_waypoint_yaw_that_is_not_finite_leaves_the_heading_free_as_px4_does(y
     assert abs(math.degrees(att.yaw) - (90.0 if math.isfinite(yaw_deg) else 0.0)) < 5.0
 
 
+def test_a_mission_that_ends_in_a_landing_finishes_when_the_vehicle_has_landed():
+    # Given an airborne vehicle and a mission: a waypoint 10 m north, then NAV_LAND there
+    b = airborne()
+    upload(b, [wp(0, 10, 0, 5), wp(1, 10, 0, 0, M.MAV_CMD_NAV_LAND)])
+    # When the mission is flown to its end
+    assert b.set_mode(Main.AUTO, AutoSub.MISSION) == M.MAV_RESULT_ACCEPTED
+    msgs = b.tick(round(40.0 / b.dt))
+    # Then both items are reported reached (the land item once landed, as PX4's land detector
+    # completes it), the mission state ends COMPLETE (MAVSDK's is_mission_finished), and the
+    # vehicle is on the ground at the landing point, disarmed
+    assert [m.seq for m in of_type(msgs, "MISSION_ITEM_REACHED")] == [0, 1]
+    assert of_type(msgs, "MISSION_CURRENT")[-1].mission_state == M.MISSION_STATE_COMPLETE
+    north, east = ne(b)
+    assert abs(north - 10.0) < 1.0 and abs(east) < 1.0
+    assert b.vehicle.on_ground and not b.ap.commander.armed
+
+
 def test_mission_denied_without_a_mission_and_set_current_moves_the_pointer():
     b = Bench(mission=PX4)
     assert b.set_mode(Main.AUTO, AutoSub.MISSION) == M.MAV_RESULT_FAILED
