@@ -249,7 +249,12 @@ class Streams:
         base = M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
         if c.armed:
             base |= M.MAV_MODE_FLAG_SAFETY_ARMED
-        if c.main == Main.AUTO:
+        # PX4's get_mavlink_navigation_mode (mavlink_messages.cpp): AUTO and OFFBOARD carry the auto,
+        # guided and stabilize flags; the altitude and position modes manual input and stabilize;
+        # flight termination manual input alone
+        if c.terminated:
+            base |= M.MAV_MODE_FLAG_MANUAL_INPUT_ENABLED
+        elif c.main in (Main.AUTO, Main.OFFBOARD):
             base |= _AUTO_FLAGS
         elif c.main in (Main.POSCTL, Main.ALTCTL):
             base |= _POS_FLAGS

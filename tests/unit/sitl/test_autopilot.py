@@ -208,11 +208,12 @@ def test_offboard_refused_without_setpoints_and_accepted_with_one(bench):
     # When one hover setpoint arrives first
     bench.motors()
     msgs = bench.command(M.MAV_CMD_DO_SET_MODE, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, Main.OFFBOARD, 0)
-    # Then OFFBOARD is accepted and the next heartbeat shows it (no AUTO flags in OFFBOARD)
+    # Then OFFBOARD is accepted and the next heartbeat shows it, with PX4's auto, guided and
+    # stabilize flags (what mavsummarize counts as autonomous time)
     assert of_type(msgs, "COMMAND_ACK")[0].result == M.MAV_RESULT_ACCEPTED
     hb = of_type(msgs, "HEARTBEAT")[-1]
     assert hb.custom_mode == OFFBOARD == 0x00060000
-    assert hb.base_mode == M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    assert hb.base_mode == M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED | AUTO_FLAGS
 
 
 @pytest.mark.parametrize("kind", ["motors", "rates", "attitude", "position"])
