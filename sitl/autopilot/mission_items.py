@@ -43,6 +43,7 @@ _PASS_THROUGH = frozenset({
 _GLOBAL_REL = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 _GLOBAL_AMSL = (M.MAV_FRAME_GLOBAL, M.MAV_FRAME_GLOBAL_INT)
 _FRAMES = _GLOBAL_REL + _GLOBAL_AMSL + (M.MAV_FRAME_MISSION, M.MAV_FRAME_LOCAL_NED)
+LOCAL_LIMIT_M = 1e5  # |x|, |y| of a LOCAL_NED item [m] (the SITL's position-setpoint limit too)
 # rally points and fence vertices: the commands of those mission types
 _FENCE_RALLY = frozenset({M.MAV_CMD_NAV_RALLY_POINT, M.MAV_CMD_NAV_FENCE_RETURN_POINT,
                           M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_INCLUSION, M.MAV_CMD_NAV_FENCE_POLYGON_VERTEX_EXCLUSION,
@@ -124,6 +125,13 @@ def item_from_message(msg, mission_type: int) -> tuple[Item | None, int]:
         x, y = float(msg.x), float(msg.y)
     params = (msg.param1, msg.param2, msg.param3, msg.param4)
     positional = cmd in _NAV or cmd in _FENCE_RALLY
+    if positional and local:
+        # a local item goes back out as MISSION_ITEM_INT's int32 x, y in 1e-4 m: beyond LOCAL_LIMIT_M it
+        # could not be downloaded again (and no vehicle flies 100 km in a local frame)
+        if not (math.isfinite(x) and abs(x) <= LOCAL_LIMIT_M):
+            return None, M.MAV_MISSION_INVALID_PARAM5_X
+        if not (math.isfinite(y) and abs(y) <= LOCAL_LIMIT_M):
+            return None, M.MAV_MISSION_INVALID_PARAM6_Y
     if positional and frame != M.MAV_FRAME_MISSION:
         if not local and cmd not in (NavCmd.TAKEOFF, NavCmd.LAND, NavCmd.LOITER_TIME, NavCmd.LOITER_UNLIM):
             if not (math.isfinite(x) and -90.0 <= x <= 90.0):

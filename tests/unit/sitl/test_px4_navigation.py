@@ -93,6 +93,9 @@ def test_upload_download_and_clear_round_trip_with_px4s_acks():
     ({"x": 91 * 10 ** 7}, M.MAV_MISSION_INVALID_PARAM5_X),
     ({"z": math.nan}, M.MAV_MISSION_INVALID_PARAM7),
     ({"param1": -1.0}, M.MAV_MISSION_INVALID_PARAM1),
+    # a LOCAL_NED item beyond 100 km (x, y in 1e-4 m): it could not be sent back as int32
+    ({"frame": M.MAV_FRAME_LOCAL_NED, "x": 2 * 10 ** 9, "y": 0}, M.MAV_MISSION_INVALID_PARAM5_X),
+    ({"frame": M.MAV_FRAME_LOCAL_NED, "x": 0, "y": -2 * 10 ** 9}, M.MAV_MISSION_INVALID_PARAM6_Y),
 ])
 def test_refused_items_end_the_upload_with_px4s_error_code(change, code):
     # Given a booted autopilot, When the second item of an upload is one PX4 refuses
@@ -103,6 +106,25 @@ def test_refused_items_end_the_upload_with_px4s_error_code(change, code):
     (ack,) = of_type(msgs, "MISSION_ACK")
     assert ack.type == code
     assert b.ap.missions.mission == []
+
+
+def test_a_local_item_sent_as_a_float_beyond_100_km_is_refused_and_one_within_round_trips():
+    # Given a booted autopilot and the legacy float MISSION_ITEM, which can carry x = 1e9 m
+    b = Bench(mission=PX4)
+
+    def send(x: float) -> list:
+        b.send(b.gcs.enc.mission_count_encode(1, 1, 1, 0))
+        b.gcs.recv()
+        b.send(b.gcs.enc.mission_item_encode(1, 1, 0, M.MAV_FRAME_LOCAL_NED, M.MAV_CMD_NAV_WAYPOINT, 1, 1,
+                                             0.0, 1.0, 0.0, math.nan, x, 5.0, -5.0))
+        return of_type(b.gcs.recv(), "MISSION_ACK")
+    # When a waypoint 1e9 m north is uploaded, Then it is refused with PX4's code for param5
+    assert [a.type for a in send(1e9)] == [M.MAV_MISSION_INVALID_PARAM5_X]
+    # When one 99 km north is uploaded, Then it is stored and downloads again as it was sent
+    assert [a.type for a in send(99_000.0)] == [M.MAV_MISSION_ACCEPTED]
+    b.send(b.gcs.enc.mission_request_int_encode(1, 1, 0, 0))
+    (item,) = of_type(b.gcs.recv(), "MISSION_ITEM_INT")
+    assert (item.frame, item.x * 1e-4, item.y * 1e-4) == (M.MAV_FRAME_LOCAL_NED, 99_000.0, 5.0)
 
 
 def test_too_many_items_are_refused_with_no_space_and_fences_are_stored():
