@@ -16,8 +16,10 @@ from typing import Any
 
 import numpy as np
 
-LAWS = ("afxtdobc", "esobc", "ftbc", "bc")
-LAW = {"afxtdobc": "AFxTDOBC", "esobc": "ESOBC", "ftbc": "FTBC", "bc": "BC"}
+from fxt_offboard.campaign.verdicts import LAW
+from fxt_offboard.mission.loss import loss_rule
+
+LAWS = tuple(LAW)
 _PROFILE = {"paper": "P", "recommended": "R"}
 NO_DIST = {"mission.scenario.disturbances[0].scale": 0.0, "mission.scenario.disturbances[1].scale": 0.0}
 NO_FORCE = {"mission.scenario.disturbances[1].scale": 0.0}
@@ -142,11 +144,8 @@ VARIANTS: tuple[Variant, ...] = (
 
 
 def _outcome(o) -> str:
-    if o.flown:
-        return "flown"
-    reason = o.reason or ""
-    kind = "path" if "path" in reason else "ground" if "ground" in reason else "tilt" if "deg" in reason else o.kind
-    return f"lost ({kind}) at {o.t_s:.1f} s"
+    """*flown*, or *lost* with the rule that fired (design §13.6) and its time."""
+    return "flown" if o.flown else f"lost ({loss_rule(o.reason) or o.kind}) at {o.t_s:.1f} s"
 
 
 def fly_variants(variants: tuple[Variant, ...] = VARIANTS) -> list[tuple[Variant, str, Any]]:

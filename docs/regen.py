@@ -208,11 +208,9 @@ AIRMODE_CASES = (("10 m climb, (4.1)", (0.0, 0.0, 11.0), True), ("20 m climb, (4
 
 def _outcome_cell(o) -> str:
     """*tilt*, *path* or *ground* with the time of the loss, or ok."""
-    if o.flown:
-        return "ok"
-    reason = o.reason or ""
-    kind = "path" if "path" in reason else "ground" if "ground" in reason else "tilt" if "deg" in reason else o.kind
-    return f"{kind} {o.t_s:.1f} s"
+    from fxt_offboard.mission.loss import loss_rule
+
+    return "ok" if o.flown else f"{loss_rule(o.reason) or o.kind} {o.t_s:.1f} s"
 
 
 def _airmode() -> str:

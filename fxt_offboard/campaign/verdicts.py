@@ -15,6 +15,7 @@ import numpy as np
 import pyarrow as pa
 
 from fxt_offboard.campaign.rows import column, flown_mask, window_pos_rmse
+from fxt_offboard.mission.loss import loss_rule
 
 __all__ = ["settling_worst", "settling_summary", "frequency", "bounded_time", "robustness_table", "robustness_paired",
            "robustness_by_frequency", "robustness_lost", "robustness_factors", "robustness_losses", "FORCE_BANDS",
@@ -241,13 +242,13 @@ def robustness_by_frequency(t: pa.Table, ref: str = "afxtdobc") -> str:
     return "\n".join(lines) + "\n"
 
 
-#: how a lost run's reason reads in the robustness verdict (the words of fxt_offboard.mission.loss)
-_LOSS_KINDS = (("hit the ground", "ground contact"), ("from the reference path", "off the path"),
-               ("deg beyond", "tilt"))
+#: how the rule that lost a run reads in the robustness verdict (fxt_offboard.mission.loss.loss_rule)
+_LOSS_KINDS = {"ground": "ground contact", "path": "off the path", "tilt": "tilt"}
 
 
 def _loss_kind(outcome: str, reason: str | None) -> str:
-    return next((kind for words, kind in _LOSS_KINDS if reason and words in reason), outcome)
+    rule = loss_rule(reason)
+    return _LOSS_KINDS[rule] if rule else outcome
 
 
 def robustness_lost(tables: Mapping[str, pa.Table]) -> str:
@@ -273,6 +274,12 @@ LAG_BANDS = ((0.0005, 0.01), (0.01, 0.02), (0.02, 0.03))
 MASS_TOLS = (0.02, 0.05)
 
 
+def _per_draw(t: pa.Table, key: str, law: str) -> dict[int, float]:
+    """A sampled value of each draw (scenario), read from ``law``'s rows."""
+    return {int(s): float(v) for s, v, c in zip(_col(t, "scenario"), column(t, key), _col(t, "controller"))
+            if c == law}
+
+
 def robustness_factors(tables: Mapping[str, pa.Table], ref: str = "afxtdobc", weakest: str = "bc") -> str:
     """docs/campaigns.md "Robustness", the verdict's figures per seed (``{label: table}``): in how
     many draws each law has the lowest window position RMSE of the four (a draw counts where all
@@ -290,7 +297,7 @@ def robustness_factors(tables: Mapping[str, pa.Table], ref: str = "afxtdobc", we
         rows.setdefault("lowest error of the four (draws all four flew)", []).append(
             ", ".join(f"{LAW[c]} {best.count(c)}" for c in LAW)
             + f" of {len(draws)} ({LAW[ref]} {100 * best.count(ref) / max(len(draws), 1):.0f} %)")
-        lag = {int(s): v for s, v, c in zip(scen, column(t, "mission.scenario.motor_lag"), ctrl) if c == ref}
+        lag = _per_draw(t, "mission.scenario.motor_lag", ref)
         wins = []
         for lo, hi in LAG_BANDS:
             sel = [s for s in draws if lo <= lag[s] <= hi]
@@ -298,12 +305,11 @@ def robustness_factors(tables: Mapping[str, pa.Table], ref: str = "afxtdobc", we
         bands = " / ".join(f"{lo * 1e3:g}-{hi * 1e3:g}" for lo, hi in LAG_BANDS)
         rows.setdefault(f"{LAW[ref]} below {LAW[weakest]}, motor lag {bands} ms", []).append(
             " / ".join(wins) + " % of the draws")
-        f = {int(s): 2.0 * v for s, v, c in zip(scen, column(t, "mission.scenario.disturbances[1].freq_scale"), ctrl)
-             if c == ref}
-        mass_of = {int(s): v for s, v, c in zip(scen, column(t, "mission.scenario.mass_scale"), ctrl) if c == ref}
+        freq_scale = _per_draw(t, "mission.scenario.disturbances[1].freq_scale", ref)
+        mass_of = _per_draw(t, "mission.scenario.mass_scale", ref)
         cells = []
         for tol in MASS_TOLS:
-            sel = [s for s in draws if f[s] >= FORCE_BANDS[-1][0] and abs(mass_of[s] - 1.0) <= tol]
+            sel = [s for s in draws if 2.0 * freq_scale[s] >= FORCE_BANDS[-1][0] and abs(mass_of[s] - 1.0) <= tol]
             cells.append(f"{100 * np.mean([by[(weakest, s)] < by[(ref, s)] for s in sel]):.0f} % of {len(sel)}"
                          if sel else "-")
         lo, hi = FORCE_BANDS[-1]

@@ -21,7 +21,7 @@ from fxt_offboard.base.config import field
 from fxt_offboard.base.px4_failure import FD_FAIL_DEG, FD_FAIL_TTRI_S, Hysteresis
 from fxt_offboard.mission.limits import TIME_LIMIT_S
 
-__all__ = ["LossLimits", "LossWatch", "tilt_reason", "path_reason", "ground_reason"]
+__all__ = ["LossLimits", "LossWatch", "tilt_reason", "path_reason", "ground_reason", "loss_rule"]
 
 
 @dataclass(frozen=True)
@@ -42,20 +42,33 @@ class LossLimits:
                                     doc="ground contact faster than this is a crash")
 
 
+# the words each rule's reason carries (written by the three functions below, read by loss_rule)
+_TILT, _PATH, _GROUND = "deg beyond", "from the reference path", "hit the ground"
+
+
 def tilt_reason(name: str, deg: float, limit_deg: float, hold_s: float) -> str:
     """Why the attitude rule fired (the same words whoever applies it)."""
-    return f"{name} {deg:.0f} deg beyond {limit_deg:g} deg for {hold_s:g} s"
+    return f"{name} {deg:.0f} {_TILT} {limit_deg:g} deg for {hold_s:g} s"
 
 
 def path_reason(dist_m: float, hold_s: float, bound_m: float) -> str:
     """Why the path rule fired."""
     where = f"{dist_m / 1e3:.3g} km" if dist_m >= 1e3 else f"{dist_m:.3g} m"
-    return f"{where} from the reference path for {hold_s:g} s (limit {bound_m:.3g} m)"
+    return f"{where} {_PATH} for {hold_s:g} s (limit {bound_m:.3g} m)"
 
 
 def ground_reason(speed_m_s: float) -> str:
     """Why the ground rule fired."""
-    return f"hit the ground at {speed_m_s:.1f} m/s"
+    return f"{_GROUND} at {speed_m_s:.1f} m/s"
+
+
+def loss_rule(reason: str | None) -> str | None:
+    """Which rule a reason written above names: ``"tilt"``, ``"path"`` or ``"ground"`` (None for
+    any other reason, or none)."""
+    for words, rule in ((_GROUND, "ground"), (_PATH, "path"), (_TILT, "tilt")):
+        if reason and words in reason:
+            return rule
+    return None
 
 
 class LossWatch:

@@ -33,9 +33,13 @@ def _eval_rows(rows_all: list[dict], campaign_name: str, pairs: list[tuple[str, 
     return pa.Table.from_pylist(out)
 
 
+def _paired_score(row: dict) -> float:
+    """A run's cost as fxt tune scores it, +inf for a run not flown (it loses to any flown one)."""
+    return math.inf if run_failed(row) else run_cost(row)
+
+
 def _run_costs(t: pa.Table) -> np.ndarray:
-    """Each run's cost as fxt tune scores it, +inf for a run not flown (it loses to any flown one)."""
-    return np.array([math.inf if run_failed(r) else run_cost(r) for r in t.to_pylist()])
+    return np.array([_paired_score(r) for r in t.to_pylist()])
 
 
 def _paired_cost(t: pa.Table) -> dict:
@@ -143,7 +147,7 @@ def tail_table(rows: list[dict], campaign_name: str) -> str:
         for prof in ("recommended", f"tuned-{c}"):
             t = _eval_rows(rows, campaign_name, [(c, prof)]).to_pylist()
             n_tail = max(1, math.ceil(len(t) / 10))
-            worst = sorted(t, key=lambda r: -(math.inf if run_failed(r) else run_cost(r)))[:n_tail]
+            worst = sorted(t, key=_paired_score, reverse=True)[:n_tail]
             f = [2.0 * r[_FREQ] for r in worst]
             last = FORCE_BANDS[-1][1]
             counts = [sum(1 for x in f if lo <= x < hi or (hi == last and x == hi)) for lo, hi in FORCE_BANDS]
