@@ -25,7 +25,7 @@ log = logging.getLogger(__name__)
 
 def export_plots(study: optuna.Study, out: Path) -> list[Path]:
     """``history.png`` and (with at least two complete trials) ``importances.png`` into ``out``."""
-    import matplotlib.pyplot as plt
+    import matplotlib
     from optuna.visualization import matplotlib as ovm
 
     out = Path(out)
@@ -35,6 +35,15 @@ def export_plots(study: optuna.Study, out: Path) -> list[Path]:
         figures.append(("importances.png", ovm.plot_param_importances))
     else:
         log.warning("fewer than two complete trials: no parameter importances")
+    # Optuna's figures set their own style (plt.style.use): kept inside this call, so the figures a
+    # process draws afterwards (a campaign's, in the same worker or notebook) stay as they were
+    with matplotlib.rc_context():
+        return _draw(study, figures, complete, out)
+
+
+def _draw(study: optuna.Study, figures, complete, out: Path) -> list[Path]:
+    import matplotlib.pyplot as plt
+
     written = []
     for name, plot in figures:
         with warnings.catch_warnings(record=True) as caught:

@@ -28,3 +28,21 @@ def test_the_history_is_drawn_without_a_warning_whatever_the_values(tmp_path, va
     # and both figures are there
     assert sorted(p.name for p in written) == ["history.png", "importances.png"]
     assert all(p.stat().st_size > 1000 for p in written)
+
+
+def test_drawing_a_studys_figures_leaves_the_processs_matplotlib_style_as_it_was(tmp_path):
+    # Given a process with matplotlib's default style, and a study of two trials
+    import matplotlib
+
+    study = optuna.create_study()
+    for v in (0.5, 0.01):
+        study.add_trial(optuna.trial.create_trial(params={"x": v}, distributions={
+            "x": optuna.distributions.FloatDistribution(0.0, 1.0)}, value=v))
+    with matplotlib.rc_context():  # (whatever the test does to the style stays in the test)
+        matplotlib.rcdefaults()
+        before = dict(matplotlib.rcParams)
+        # When its figures are written (Optuna's plots switch to its ggplot style)
+        export_plots(study, tmp_path)
+        # Then every setting is back: a campaign figure drawn next is drawn as without the study
+        after = dict(matplotlib.rcParams)
+    assert sorted(k for k in before if before[k] != after[k]) == []
